@@ -1,0 +1,1 @@
+"""The controllers and their scheduling. Imports ``sitl``; nothing of ``mavlink_io``."""

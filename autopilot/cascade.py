@@ -1,0 +1,124 @@
+"""The cascade: position loop (eq. 6) -> attitude loop (eq. 7) -> mixer (eq. 2).
+
+Contract: the loops are called by a scheduler at their own rates with the simulated time and
+the measured state; ``attitude_update`` returns the rotor speed commands to hold until its next
+call. The controller knows only the *nominal* airframe, never the plant's scaled one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from autopilot.attitude import attitude_pd
+from autopilot.gains import Gains, Limits
+from autopilot.mixer import mix
+from autopilot.position import collective_thrust, hover_acceleration, tilt_references
+from autopilot.shaping import AxisShaper, ShaperLimits
+from sitl.airframe import Airframe
+
+
+@dataclass
+class Reference:
+    """What the controllers track, in the paper's NWU frame.
+
+    With ``horizontal`` False the horizontal position loop is released and ``phi``/``theta``
+    are the attitude references (the paper's attitude steps); altitude and yaw are still held.
+    Position steps go through the shaper of ``shaping.py`` unless it is turned off.
+    """
+
+    x: float = 0.0  # m, north
+    y: float = 0.0  # m, west
+    z: float = 0.0  # m, up
+    psi: float = 0.0  # rad
+    phi: float = 0.0  # rad, used when horizontal is False
+    theta: float = 0.0  # rad, used when horizontal is False
+    horizontal: bool = True
+
+
+@dataclass
+class AttitudeTarget:
+    """The attitude loop's references at the last position tick, for telemetry and plots."""
+
+    phi_r: float = 0.0  # rad
+    theta_r: float = 0.0  # rad
+    psi_r: float = 0.0  # rad
+    phid_r: float = 0.0  # rad/s
+    thetad_r: float = 0.0  # rad/s
+    u_z: float = 0.0  # N
+
+
+ATTITUDE_REF_MAX = 1.5  # rad: the paper bounds |phi|, |theta| <= pi/2 to avoid the singularity
+
+
+class Cascade:
+    """Controller state: the shapers, the position loop's last output and when it was computed."""
+
+    def __init__(self, gains: Gains, limits: Limits, airframe: Airframe) -> None:
+        self.gains = gains
+        self.limits = limits
+        self.airframe = airframe
+        self.target = AttitudeTarget(u_z=airframe.hover_thrust)
+        self.shapers = (AxisShaper(), AxisShaper(), AxisShaper())
+        self._shaper_limits = ShaperLimits(limits.vel_max, limits.acc_max)
+        self._t_pos: float | None = None
+        self.u = (0.0, 0.0, 0.0, 0.0)  # last virtual inputs (u_z, u_phi, u_theta, u_psi)
+
+    def reset(self, x: float, y: float, z: float) -> None:
+        """Start the shaped reference at a position [m], at rest (at arming, at a mode change)."""
+        for shaper, r in zip(self.shapers, (x, y, z), strict=True):
+            shaper.reset(r)
+        self._t_pos = None
+
+    @property
+    def shaped_reference(self) -> tuple[float, float, float]:
+        """The position the loop is tracking now, m."""
+        return tuple(s.r for s in self.shapers)
+
+    def update_position(self, t: float, x, ref: Reference) -> AttitudeTarget:
+        g, lim = self.gains, self.limits
+        sx, sy, sz = self.shapers
+        dt = 0.0 if self._t_pos is None else t - self._t_pos
+        a_x, a_y = hover_acceleration(x)
+        if lim.shaping:
+            if dt > 0.0:
+                sl = self._shaper_limits
+                if sl.vel_max != lim.vel_max or sl.acc_max != lim.acc_max:
+                    sl = self._shaper_limits = ShaperLimits(lim.vel_max, lim.acc_max)
+                sz.update(ref.z, dt, sl)
+                if ref.horizontal:
+                    sx.update(ref.x, dt, sl)
+                    sy.update(ref.y, dt, sl)
+        else:
+            sz.reset(ref.z)
+            sx.reset(ref.x)
+            sy.reset(ref.y)
+        if ref.horizontal:
+            phi_r, theta_r, phid_r, thetad_r = tilt_references(
+                x, a_x, a_y, sx.r, sy.r, sx.v, sy.v, sx.a, sy.a, g, lim
+            )
+        else:
+            # Released: the paper's attitude step; the horizontal shapers wait where the
+            # vehicle is, so re-engaging the loop does not jump.
+            sx.reset(x[0])
+            sy.reset(x[1])
+            m = ATTITUDE_REF_MAX
+            phi_r, theta_r = min(max(ref.phi, -m), m), min(max(ref.theta, -m), m)
+            phid_r = thetad_r = 0.0
+        u_z = collective_thrust(x, sz.r, sz.v, g, lim, self.airframe.mass)
+        self.target = AttitudeTarget(phi_r, theta_r, ref.psi, phid_r, thetad_r, u_z)
+        self._t_pos = t
+        return self.target
+
+    def update_attitude(self, t: float, x) -> tuple[float, float, float, float]:
+        """Rotor speed commands [rad/s] from eq. (7) and the mixer."""
+        tg, lim = self.target, self.limits
+        # First-order hold: between position ticks the references move at their rates.
+        dt = 0.0 if self._t_pos is None else t - self._t_pos
+        m = max(lim.tilt_max, abs(tg.phi_r), abs(tg.theta_r))
+        phi_r = min(max(tg.phi_r + tg.phid_r * dt, -m), m)
+        theta_r = min(max(tg.theta_r + tg.thetad_r * dt, -m), m)
+        u_phi, u_theta, u_psi = attitude_pd(
+            x, phi_r, theta_r, tg.psi_r, tg.phid_r, tg.thetad_r, self.gains, lim
+        )
+        self.u = (tg.u_z, u_phi, u_theta, u_psi)
+        return mix(tg.u_z, u_phi, u_theta, u_psi, self.airframe, lim.thrust_min, lim.thrust_max)

@@ -1,0 +1,65 @@
+"""Typed records of the controller settings, built from the parameter table."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from autopilot.params import ParameterSet
+
+
+@dataclass(frozen=True)
+class Gains:
+    """PD gains of eqs. (6) and (7); defaults are Table I. Field ``x_kp`` is POS_X_KP, etc."""
+
+    x_kp: float = 13.0  # rad/m, pitch reference per metre of x error
+    x_kd: float = 3.0  # rad·s/m
+    y_kp: float = 8.0  # rad/m, roll reference per metre of y error
+    y_kd: float = 2.5  # rad·s/m
+    z_kp: float = 13.0  # N/m, thrust per metre of height error
+    z_kd: float = 3.0  # N·s/m
+    roll_kp: float = 7.5  # N/rad, differential thrust per rad of roll error
+    roll_kd: float = 1.0  # N·s/rad
+    pitch_kp: float = 8.0  # N/rad
+    pitch_kd: float = 2.5  # N·s/rad
+    yaw_kp: float = 13.0  # N·m/rad, yaw torque per rad of yaw error
+    yaw_kd: float = 2.0  # N·m·s/rad
+
+    @classmethod
+    def from_params(cls, p: ParameterSet) -> Gains:
+        return cls(
+            x_kp=p["POS_X_KP"], x_kd=p["POS_X_KD"],
+            y_kp=p["POS_Y_KP"], y_kd=p["POS_Y_KD"],
+            z_kp=p["POS_Z_KP"], z_kd=p["POS_Z_KD"],
+            roll_kp=p["ATT_ROLL_KP"], roll_kd=p["ATT_ROLL_KD"],
+            pitch_kp=p["ATT_PITCH_KP"], pitch_kd=p["ATT_PITCH_KD"],
+            yaw_kp=p["ATT_YAW_KP"], yaw_kd=p["ATT_YAW_KD"],
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What the paper leaves out and a real vehicle needs (README, "Beyond the paper")."""
+
+    tilt_max: float = 0.5236  # rad, limit on |phi_r| and |theta_r|
+    thrust_min: float = 0.05  # fraction of maximum collective thrust
+    thrust_max: float = 0.95  # fraction of maximum collective thrust
+    hover_feedforward: bool = True  # add m·g to u_z
+    tilt_compensation: bool = True  # divide u_z by cos(phi)·cos(theta)
+    error_rate_d: bool = True  # attitude D term on d(i - r_i)/dt; False: measured rate only
+    shaping: bool = True  # shape position steps (autopilot/shaping.py)
+    vel_max: float = 2.0  # m/s, shaped reference speed
+    acc_max: float = 3.0  # m/s², shaped reference acceleration
+
+    @classmethod
+    def from_params(cls, p: ParameterSet) -> Limits:
+        return cls(
+            tilt_max=p["ATT_TILT_MAX"],
+            thrust_min=p["THR_MIN"],
+            thrust_max=p["THR_MAX"],
+            hover_feedforward=bool(p["POS_Z_FF"]),
+            tilt_compensation=bool(p["POS_Z_TILT"]),
+            error_rate_d=p["ATT_D_MODE"] == 0,
+            shaping=bool(p["POS_SHAPE"]),
+            vel_max=p["POS_VEL_MAX"],
+            acc_max=p["POS_ACC_MAX"],
+        )

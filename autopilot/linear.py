@@ -1,0 +1,89 @@
+"""Closed-loop poles of the linear cascade, per axis (hover model, eq. 3, small angles, yaw 0).
+
+Continuous time: the loop rates (100 Hz and 500 Hz by default) are far above the poles, so
+sampling is neglected. x pairs with pitch and y with roll, as in eq. (6).
+
+x axis, states (x, x', theta, theta'), b = L/I_y:
+    x'' = g·theta,  theta_r = -(k_x^p x + k_x^d x'),
+    theta'' = -b[K^p (theta - theta_r) + K^d (theta' - theta_r')]
+with ``theta_r' = -(k_x^p x' + k_x^d g·theta)`` when the D term acts on the error rate
+(ATT_D_MODE 0) and 0 when it acts on the measured rate alone (ATT_D_MODE 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.gains import Gains, Limits
+from sitl.airframe import Airframe, G
+
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class AxisPoles:
+    axis: str
+    poles: np.ndarray  # complex, rad/s
+    stable: bool  # every pole strictly in the left half-plane
+    damping: float  # smallest damping ratio among the poles (1 for real poles)
+
+    def describe(self) -> str:
+        text = ", ".join(_fmt(p) for p in sorted(self.poles, key=lambda p: (p.real, p.imag)))
+        flag = "" if self.stable else "   UNSTABLE: pole in the right half-plane"
+        return f"{self.axis:>5}: {text}   (min damping {self.damping:.2f}){flag}"
+
+
+def _fmt(p: complex) -> str:
+    if abs(p.imag) < 1e-9:
+        return f"{p.real:.3f}"
+    return f"{p.real:.3f}{p.imag:+.3f}j"
+
+
+def _horizontal(kp, kd, Kp, Kd, b, sign, error_rate: bool) -> np.ndarray:
+    """Outer position PD around the inner attitude PD; ``sign`` is +1 for x, -1 for y."""
+    # Position: p'' = sign·g·a, reference a_r = -sign(kp p + kd p'), a_r' = -sign(kp p' + kd p'').
+    # With p'' = sign·g·a: a_r' = -sign·kp·p' - kd·g·a.
+    A = np.zeros((4, 4))
+    A[0, 1] = 1.0
+    A[1, 2] = sign * G
+    A[2, 3] = 1.0
+    # a'' = -b[Kp (a - a_r) + Kd (a' - a_r')]
+    ar = np.array([-sign * kp, -sign * kd, 0.0, 0.0])  # a_r as a row over the state
+    ard = np.array([0.0, -sign * kp, -kd * G, 0.0]) if error_rate else np.zeros(4)
+    A[3] = -b * (Kp * (np.array([0.0, 0.0, 1.0, 0.0]) - ar) + Kd * (np.array([0, 0, 0, 1.0]) - ard))
+    return A
+
+
+def closed_loop_matrix(axis: str, g: Gains, lim: Limits, af: Airframe) -> np.ndarray:
+    """State matrix of one axis of the linear closed loop."""
+    if axis == "x":
+        return _horizontal(
+            g.x_kp, g.x_kd, g.pitch_kp, g.pitch_kd, af.arm_length / af.Iyy, 1.0, lim.error_rate_d
+        )
+    if axis == "y":
+        return _horizontal(
+            g.y_kp, g.y_kd, g.roll_kp, g.roll_kd, af.arm_length / af.Ixx, -1.0, lim.error_rate_d
+        )
+    if axis == "z":
+        return np.array([[0.0, 1.0], [-g.z_kp / af.mass, -g.z_kd / af.mass]])
+    if axis in ("roll", "pitch"):
+        b = af.arm_length / (af.Ixx if axis == "roll" else af.Iyy)
+        kp, kd = (g.roll_kp, g.roll_kd) if axis == "roll" else (g.pitch_kp, g.pitch_kd)
+        return np.array([[0.0, 1.0], [-b * kp, -b * kd]])
+    if axis == "yaw":
+        return np.array([[0.0, 1.0], [-g.yaw_kp / af.Izz, -g.yaw_kd / af.Izz]])
+    raise ValueError(f"axis must be one of {', '.join(AXES)}, got {axis!r}")
+
+
+def axis_poles(axis: str, g: Gains, lim: Limits, af: Airframe) -> AxisPoles:
+    poles = np.linalg.eigvals(closed_loop_matrix(axis, g, lim, af))
+    stable = bool(np.all(poles.real < 0))
+    zetas = [(-p.real / abs(p)) if abs(p) > 0 else 0.0 for p in poles]
+    return AxisPoles(axis, poles, stable, float(min(zetas)))
+
+
+def cascade_poles(g: Gains, lim: Limits, af: Airframe) -> dict[str, AxisPoles]:
+    """Poles of every axis, keyed by axis name."""
+    return {axis: axis_poles(axis, g, lim, af) for axis in AXES}

@@ -1,0 +1,61 @@
+"""Step-response metrics, from a sampled response to a step of known amplitude."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Metrics of ``y(t)`` for a step from ``y0`` to ``y0 + amplitude`` at ``t = 0``.
+
+    ``settling_time_s`` is NaN when the response never stays inside the 2 % band, and
+    ``rise_time_s`` NaN when it never reaches 90 %.
+    """
+
+    amplitude: float
+    percent_error: float  # %, |final - reference| / |amplitude|
+    settling_time_s: float  # s, last entry into the ±2 % band around the reference
+    overshoot_pct: float  # %, peak beyond the reference, 0 if none
+    rise_time_s: float  # s, 10 % to 90 % of the amplitude
+    rms_error: float  # same unit as y, RMS of (reference - y) over the whole record
+    final_value: float  # same unit as y, mean over the last 5 % of the record, minus y0
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def step_metrics(
+    t: np.ndarray, y: np.ndarray, amplitude: float, y0: float = 0.0, band: float = 0.02
+) -> StepMetrics:
+    """Metrics of the response ``y`` (same length as ``t``, t[0] = step time)."""
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(y, dtype=float) - y0
+    if amplitude == 0 or len(t) < 2:
+        raise ValueError("step metrics need a non-zero amplitude and at least two samples")
+    n_tail = max(1, len(e) // 20)
+    final = float(np.mean(e[-n_tail:]))
+    r = e / amplitude  # normalised response, 1 at the reference
+    outside = np.nonzero(np.abs(r - 1.0) > band)[0]
+    if len(outside) == 0:
+        settling = 0.0
+    elif outside[-1] == len(r) - 1:
+        settling = math.nan
+    else:
+        settling = float(t[outside[-1] + 1] - t[0])
+    overshoot = max(0.0, float(np.max(r)) - 1.0) * 100.0
+    i10 = np.argmax(r >= 0.1) if np.any(r >= 0.1) else None
+    i90 = np.argmax(r >= 0.9) if np.any(r >= 0.9) else None
+    rise = math.nan if i10 is None or i90 is None else float(t[i90] - t[i10])
+    return StepMetrics(
+        amplitude=float(amplitude),
+        percent_error=abs(final - amplitude) / abs(amplitude) * 100.0,
+        settling_time_s=settling,
+        overshoot_pct=overshoot,
+        rise_time_s=rise,
+        rms_error=float(np.sqrt(np.mean((amplitude - e) ** 2))),
+        final_value=final,
+    )

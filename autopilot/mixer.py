@@ -1,0 +1,56 @@
+"""The mixer: virtual inputs (u_z, u_phi, u_theta, u_psi) to four rotor speeds, inverting eq. (2).
+
+Rotor forces f_i = k_f·w_i² satisfy f1+f2+f3+f4 = u_z, f2-f4 = u_phi, f1-f3 = u_theta and
+(k_tau/k_f)(f1-f2+f3-f4) = u_psi. Its exact inverse is ``sitl.dynamics.rotor_inputs``.
+
+Saturation keeps what matters most, as flight stacks do: collective thrust is clipped to
+[thrust_min, thrust_max] of the maximum; roll and pitch are then scaled together into the
+headroom left; yaw gets whatever remains. No rotor is ever asked for less than 0 or more than
+omega_max.
+"""
+
+from __future__ import annotations
+
+import math
+
+from sitl.airframe import Airframe
+
+
+def mix(
+    u_z: float,
+    u_phi: float,
+    u_theta: float,
+    u_psi: float,
+    af: Airframe,
+    thrust_min: float = 0.0,
+    thrust_max: float = 1.0,
+) -> tuple[float, float, float, float]:
+    """Rotor speeds [rad/s] for the virtual inputs, with prioritised saturation."""
+    f_max = af.k_f * af.omega_max**2  # N, one rotor
+    lo_z, hi_z = thrust_min * 4.0 * f_max, thrust_max * 4.0 * f_max
+    u_z = lo_z if u_z < lo_z else hi_z if u_z > hi_z else u_z
+    base = 0.25 * u_z
+    # Roll and pitch: f = base ± u/2 must stay in [0, f_max]; scale both by the same factor so
+    # the tilt direction is kept.
+    room = min(base, f_max - base)
+    need = 0.5 * max(abs(u_phi), abs(u_theta))
+    if need > room:
+        s = room / need
+        u_phi, u_theta = u_phi * s, u_theta * s
+    f1 = base + 0.5 * u_theta
+    f3 = base - 0.5 * u_theta
+    f2 = base + 0.5 * u_phi
+    f4 = base - 0.5 * u_phi
+    # Yaw: +y on rotors 1 and 3, -y on 2 and 4, clipped to the headroom left.
+    y = 0.25 * u_psi * af.k_f / af.k_tau
+    hi = min(f_max - max(f1, f3), f2, f4)
+    lo = max(-f1, -f3, f2 - f_max, f4 - f_max)
+    y = lo if y < lo else hi if y > hi else y
+    inv_kf = 1.0 / af.k_f
+    # The clip above keeps every force in [0, f_max]; abs() only absorbs rounding below zero.
+    return (
+        math.sqrt(abs(f1 + y) * inv_kf),
+        math.sqrt(abs(f2 - y) * inv_kf),
+        math.sqrt(abs(f3 + y) * inv_kf),
+        math.sqrt(abs(f4 - y) * inv_kf),
+    )

@@ -1,0 +1,311 @@
+"""The parameter table: every gain and setting, with one name used everywhere.
+
+The same names are used on the command line (``--set NAME=VALUE``), in parameter files
+(MAVProxy's ``NAME VALUE`` lines) and as MAVLink parameters. Names are upper case, at most 16
+characters. Each has a type, default, unit and valid range; ``ParameterSet.set`` refuses a value
+outside the range, NaN or inf with an error that names the parameter and its range, and leaves
+the set unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: ``kind`` is ``float`` or ``int``; values must lie in [minimum, maximum]."""
+
+    name: str
+    default: float
+    unit: str
+    minimum: float
+    maximum: float
+    description: str
+    kind: type = float
+
+    def range_text(self) -> str:
+        fmt = "{:g}"
+        return f"[{fmt.format(self.minimum)}, {fmt.format(self.maximum)}]" + (
+            f" {self.unit}" if self.unit else ""
+        )
+
+
+class ParameterError(ValueError):
+    """A refused parameter name or value; the message is meant for the user."""
+
+
+def _p(name, default, unit, lo, hi, description, kind=float) -> ParamSpec:
+    return ParamSpec(name, kind(default), unit, lo, hi, description, kind)
+
+
+# Table I of the paper, with the units the controllers give them (see autopilot/position.py
+# and autopilot/attitude.py). x, y, z, phi, theta, psi of the paper.
+_GAINS = [
+    _p("POS_X_KP", 13.0, "rad/m", 0, 1000, "k_x^p: pitch reference per metre of x (north) error"),
+    _p("POS_X_KD", 3.0, "rad·s/m", 0, 1000, "k_x^d: pitch reference per m/s of x velocity"),
+    _p("POS_Y_KP", 8.0, "rad/m", 0, 1000, "k_y^p: roll reference per metre of y (east/west) error"),
+    _p("POS_Y_KD", 2.5, "rad·s/m", 0, 1000, "k_y^d: roll reference per m/s of y velocity"),
+    _p("POS_Z_KP", 13.0, "N/m", 0, 1000, "k_z^p: thrust per metre of height error"),
+    _p("POS_Z_KD", 3.0, "N·s/m", 0, 1000, "k_z^d: thrust per m/s of climb rate"),
+    _p("ATT_ROLL_KP", 7.5, "N/rad", 0, 1000, "K_phi^p: differential thrust per rad of roll error"),
+    _p("ATT_ROLL_KD", 1.0, "N·s/rad", 0, 1000, "K_phi^d: per rad/s of roll error rate"),
+    _p(
+        "ATT_PITCH_KP",
+        8.0,
+        "N/rad",
+        0,
+        1000,
+        "K_theta^p: differential thrust per rad of pitch error",
+    ),
+    _p("ATT_PITCH_KD", 2.5, "N·s/rad", 0, 1000, "K_theta^d: per rad/s of pitch error rate"),
+    _p("ATT_YAW_KP", 13.0, "N·m/rad", 0, 1000, "K_psi^p: yaw torque per rad of yaw error"),
+    _p("ATT_YAW_KD", 2.0, "N·m·s/rad", 0, 1000, "K_psi^d: yaw torque per rad/s of yaw rate"),
+]
+
+_SETTINGS = [
+    # Scheduling. Rates must divide the physics rate so every loop ticks on a physics step.
+    _p("SIM_RATE_HZ", 1000, "Hz", 100, 20000, "physics (RK4) step rate", int),
+    _p("ATT_RATE_HZ", 500, "Hz", 10, 20000, "attitude loop rate (eq. 7)", int),
+    _p("POS_RATE_HZ", 250, "Hz", 1, 20000, "position loop rate (eq. 6)", int),
+    # Additions a real vehicle needs (README, "Beyond the paper's equations").
+    _p(
+        "POS_Z_FF",
+        1,
+        "",
+        0,
+        1,
+        "1: add hover thrust m·g to u_z (without it eq. 6 leaves m·g/k_z^p)",
+        int,
+    ),
+    _p(
+        "POS_Z_TILT",
+        1,
+        "",
+        0,
+        1,
+        "1: divide u_z by cos(phi)cos(theta) to keep lift when tilted",
+        int,
+    ),
+    _p("ATT_TILT_MAX", 0.5236, "rad", 0.01, 1.4, "limit on the position loop's tilt references"),
+    _p(
+        "POS_SHAPE",
+        1,
+        "",
+        0,
+        1,
+        "1: shape position steps (autopilot/shaping.py); 0: raw steps",
+        int,
+    ),
+    _p("POS_VEL_MAX", 2.0, "m/s", 0.05, 50, "shaped reference speed limit, per axis"),
+    _p("POS_ACC_MAX", 3.0, "m/s²", 0.05, 50, "shaped reference acceleration limit, per axis"),
+    _p(
+        "ATT_D_MODE",
+        0,
+        "",
+        0,
+        1,
+        "attitude D term on: 0 error rate d(i - r_i)/dt, 1 measured rate only",
+        int,
+    ),
+    _p("THR_MIN", 0.05, "", 0.0, 0.5, "collective thrust floor, fraction of maximum thrust"),
+    _p("THR_MAX", 0.95, "", 0.3, 1.0, "collective thrust ceiling, fraction of maximum thrust"),
+    # Plant.
+    _p("SIM_MODEL", 0, "", 0, 1, "plant model: 0 nonlinear eq. (1), 1 hover-linear eq. (3)", int),
+    _p("SIM_MASS_SCALE", 1.0, "", 0.2, 5.0, "plant mass factor (controller not told)"),
+    _p("SIM_IXX_SCALE", 1.0, "", 0.2, 5.0, "plant roll inertia factor (controller not told)"),
+    _p("SIM_IYY_SCALE", 1.0, "", 0.2, 5.0, "plant pitch inertia factor (controller not told)"),
+    _p("SIM_IZZ_SCALE", 1.0, "", 0.2, 5.0, "plant yaw inertia factor (controller not told)"),
+    _p("SIM_ARM_SCALE", 1.0, "", 0.2, 5.0, "plant arm length factor (controller not told)"),
+    # Equivalent disturbance q_i of eq. (4): see sitl/disturbance.py for the paper's reading.
+    _p("DIST_KIND", 0, "", 0, 3, "disturbance: 0 none, 1 step, 2 sine, 3 random (paper)", int),
+    _p("DIST_MAG", 250.0, "mg", 0, 10000, "peak equivalent acceleration on x, y, z channels"),
+    _p("DIST_ATT_MAG", 0.0, "rad/s²", 0, 10000, "peak equivalent angular acceleration, attitude"),
+    _p("DIST_RATE_HZ", 10.0, "Hz", 0.01, 1000, "random disturbance sample rate"),
+    _p("DIST_FREQ_HZ", 1.0, "Hz", 0.0, 1000, "sine disturbance frequency"),
+    _p("DIST_T0", 0.0, "s", 0.0, 1e6, "disturbance start time (step time of the step kind)"),
+    _p("DIST_SEED", 0, "", 0, 2**31 - 1, "random disturbance seed", int),
+    _p(
+        "DIST_AXES",
+        7,
+        "",
+        0,
+        63,
+        "channels disturbed: bit 0 x, 1 y, 2 z, 3 roll, 4 pitch, 5 yaw",
+        int,
+    ),
+]
+
+PARAMS: tuple[ParamSpec, ...] = tuple(_GAINS + _SETTINGS)
+GAIN_NAMES: tuple[str, ...] = tuple(p.name for p in _GAINS)
+SPECS: Mapping[str, ParamSpec] = {p.name: p for p in PARAMS}
+DISTURBANCE_KINDS = ("none", "step", "sine", "random")
+
+_NAME_RE = re.compile(r"^[A-Z][A-Z0-9_]{0,15}$")
+assert all(_NAME_RE.match(p.name) for p in PARAMS)
+
+
+def spec(name: str) -> ParamSpec:
+    """The spec of ``name`` (case-insensitive); ``ParameterError`` if unknown."""
+    key = name.strip().upper()
+    try:
+        return SPECS[key]
+    except KeyError:
+        raise ParameterError(f"unknown parameter {name.strip()!r}") from None
+
+
+def coerce(name: str, value: object) -> float | int:
+    """Validate one value for ``name``; returns it in the parameter's type or raises."""
+    s = spec(name)
+    if isinstance(value, str):
+        try:
+            value = float(value.strip())
+        except ValueError:
+            raise ParameterError(f"{s.name}: {value!r} is not a number") from None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{s.name}: {value!r} is not a number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{s.name}: {value} is not finite; valid range {s.range_text()}")
+    if not s.minimum <= value <= s.maximum:
+        raise ParameterError(f"{s.name}: {value:g} is outside the valid range {s.range_text()}")
+    if s.kind is int:
+        if value != round(value):
+            raise ParameterError(
+                f"{s.name}: {value:g} is not an integer; valid range {s.range_text()}"
+            )
+        return int(round(value))
+    return value
+
+
+class ParameterSet:
+    """Current values of every parameter, validated on every change.
+
+    ``version`` grows on every accepted change, so a consumer (the controller) can pick up new
+    values at its next tick without comparing them.
+    """
+
+    def __init__(self, values: Mapping[str, object] | None = None) -> None:
+        self._values: dict[str, float | int] = {p.name: p.default for p in PARAMS}
+        self.version = 0
+        if values:
+            self.update(values)
+
+    def __getitem__(self, name: str) -> float | int:
+        return self._values[spec(name).name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def items(self) -> Iterable[tuple[str, float | int]]:
+        return self._values.items()
+
+    def as_dict(self) -> dict[str, float | int]:
+        return dict(self._values)
+
+    def set(self, name: str, value: object) -> float | int:
+        """Validate and store one value; returns the stored value. Raises ``ParameterError``."""
+        self.update({name: value})
+        return self._values[spec(name).name]
+
+    def update(self, values: Mapping[str, object]) -> None:
+        """Validate all values, and the set they make together, then store them all or none."""
+        new = dict(self._values)
+        for name, value in values.items():
+            new[spec(name).name] = coerce(name, value)
+        check_consistency(new)
+        if new != self._values:
+            self._values = new
+            self.version += 1
+
+    def changed(self) -> dict[str, float | int]:
+        """The values that differ from their defaults."""
+        return {k: v for k, v in self._values.items() if v != SPECS[k].default}
+
+
+def check_consistency(values: Mapping[str, float | int]) -> None:
+    """Rules that span parameters; raises ``ParameterError`` naming them."""
+    sim = values["SIM_RATE_HZ"]
+    att = values["ATT_RATE_HZ"]
+    pos = values["POS_RATE_HZ"]
+    if sim % att:
+        raise ParameterError(f"ATT_RATE_HZ {att} must divide SIM_RATE_HZ {sim}")
+    if att % pos:
+        raise ParameterError(f"POS_RATE_HZ {pos} must divide ATT_RATE_HZ {att}")
+    if values["THR_MIN"] >= values["THR_MAX"]:
+        raise ParameterError(
+            f"THR_MIN {values['THR_MIN']:g} must be below THR_MAX {values['THR_MAX']:g}"
+        )
+
+
+def parse_assignments(items: Iterable[str]) -> dict[str, float | int]:
+    """``["NAME=VALUE", ...]`` from the command line, validated one by one."""
+    out: dict[str, float | int] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
+        out[spec(name).name] = coerce(name, value)
+    return out
+
+
+def read_param_file(path: str | Path) -> dict[str, float | int]:
+    """Read MAVProxy's ``NAME VALUE`` format (``#`` comments, commas allowed as separators).
+
+    Raises ``ParameterError`` with the file and line number of the first bad line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ParameterError(f"parameter file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"parameter file {path} cannot be read: {exc}") from None
+    out: dict[str, float | int] = {}
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.replace(",", " ").split()
+        if len(parts) != 2:
+            raise ParameterError(f"{path}:{lineno}: expected 'NAME VALUE', got {raw.strip()!r}")
+        try:
+            out[spec(parts[0]).name] = coerce(parts[0], parts[1])
+        except ParameterError as exc:
+            raise ParameterError(f"{path}:{lineno}: {exc}") from None
+    check_consistency({**{p.name: p.default for p in PARAMS}, **out})
+    return out
+
+
+def format_param_file(values: Mapping[str, float | int], header: str = "") -> str:
+    """MAVProxy ``NAME VALUE`` text, one line per parameter, with unit and range comments."""
+    lines = [f"# {line}" for line in header.splitlines()] if header else []
+    for name, value in values.items():
+        s = SPECS[name]
+        text = str(int(value)) if s.kind is int else repr(float(value))
+        lines.append(f"{name:<16} {text:<12} # {s.range_text()}  {s.description}")
+    return "\n".join(lines) + "\n"
+
+
+def write_param_file(path: str | Path, values: Mapping[str, float | int], header: str = "") -> None:
+    """Write atomically: a kill at any moment leaves the old file or the new one, never half."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(format_param_file(values, header))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

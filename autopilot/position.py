@@ -1,0 +1,100 @@
+"""The nominal position PD controller, eq. (6), in the paper's NWU frame.
+
+``theta_r = -(k_x^p e_x + k_x^d de_x)``, ``phi_r = k_y^p e_y + k_y^d de_y`` and
+``u_z^N = -(k_z^p e_z + k_z^d de_z)`` with ``e_i = i - r_i``.
+
+What is added to the paper's law, each visible in ``Limits``:
+
+- *Derivative kick.* de_i = d(i)/dt - dr_i/dt uses the reference velocity that the shaper
+  (shaping.py) computes, never a numerical derivative of the reference: a step moves the
+  P term only, and the D term never sees an impulse.
+- *Reference rates.* The attitude D term acts on d(theta - theta_r)/dt (see attitude.py), so this
+  loop also returns the rates of theta_r and phi_r, from the law itself: theta_r' needs x'',
+  which the cascade takes from the hover model, x'' = g·theta (``hover_acceleration``). A
+  measured acceleration (finite difference of velocity) was tried: it carries every jump of a
+  random disturbance into theta_r' and did worse under the paper's disturbance.
+- *Heading.* Eq. (6) assumes yaw 0. The tilts are rotated by the current yaw so that POS_X acts
+  on north and POS_Y on west/east at any heading; at yaw 0 this is exactly eq. (6).
+- *Tilt limit.* |theta_r|, |phi_r| <= tilt_max; a 1 m step asks for 13 rad otherwise. A limited
+  reference has zero rate.
+- *Hover feed-forward and tilt compensation* on u_z: without m·g, eq. (6) hovers m·g/k_z^p
+  below the reference (0.35 m on the default airframe).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.gains import Gains, Limits
+from sitl.airframe import G
+
+
+@dataclass(frozen=True)
+class PositionOutput:
+    """References for the attitude loop and the collective thrust."""
+
+    phi_r: float  # rad
+    theta_r: float  # rad
+    phid_r: float  # rad/s, rate of phi_r
+    thetad_r: float  # rad/s, rate of theta_r
+    u_z: float  # N, collective thrust before the mixer's limits
+
+
+def tilt_references(
+    x,
+    a_x: float,
+    a_y: float,
+    r_x: float,
+    r_y: float,
+    vr_x: float,
+    vr_y: float,
+    ar_x: float,
+    ar_y: float,
+    g: Gains,
+    lim: Limits,
+) -> tuple[float, float, float, float]:
+    """(phi_r, theta_r, phid_r, thetad_r) from the horizontal PD of eq. (6).
+
+    ``a``: measured horizontal acceleration [m/s²]; ``r``, ``vr``, ``ar``: reference position
+    [m], velocity [m/s] and acceleration [m/s²].
+    """
+    psi = x[5]
+    psid = x[11]
+    e_x, e_y = x[0] - r_x, x[1] - r_y
+    de_x, de_y = x[6] - vr_x, x[7] - vr_y
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    dde_x = a_x - ar_x
+    dde_y = a_y - ar_y
+    a = -(g.x_kp * e_x + g.x_kd * de_x)  # eq. (6): theta_r at yaw 0
+    b = g.y_kp * e_y + g.y_kd * de_y  # eq. (6): phi_r at yaw 0
+    da = -(g.x_kp * de_x + g.x_kd * dde_x)
+    db = g.y_kp * de_y + g.y_kd * dde_y
+    theta_r = a * cpsi - b * spsi
+    phi_r = a * spsi + b * cpsi
+    thetad_r = da * cpsi - db * spsi - phi_r * psid
+    phid_r = da * spsi + db * cpsi + theta_r * psid
+    m = lim.tilt_max
+    if theta_r > m or theta_r < -m:
+        theta_r, thetad_r = math.copysign(m, theta_r), 0.0
+    if phi_r > m or phi_r < -m:
+        phi_r, phid_r = math.copysign(m, phi_r), 0.0
+    return phi_r, theta_r, phid_r, thetad_r
+
+
+def collective_thrust(x, r_z: float, vr_z: float, g: Gains, lim: Limits, mass: float) -> float:
+    """u_z [N]: eq. (6) plus the optional hover feed-forward and tilt compensation."""
+    u_z = -(g.z_kp * (x[2] - r_z) + g.z_kd * (x[8] - vr_z))  # eq. (6): u_z^N
+    if lim.hover_feedforward:
+        u_z += mass * G
+    if lim.tilt_compensation:
+        c = math.cos(x[3]) * math.cos(x[4])
+        u_z /= max(c, 0.5)  # beyond 60° of combined tilt, lift is not worth chasing
+    return u_z
+
+
+def hover_acceleration(x) -> tuple[float, float]:
+    """Horizontal acceleration of the hover model at the current attitude and heading, m/s²."""
+    phi, theta, psi = x[3], x[4], x[5]
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    return G * (theta * cpsi + phi * spsi), G * (theta * spsi - phi * cpsi)

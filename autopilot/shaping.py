@@ -1,0 +1,61 @@
+"""Reference shaping: turns a position step into a reference the cascade can follow.
+
+With Table I gains a raw 1 m step asks eq. (6) for 13 rad of tilt. Clipped to the tilt limit,
+the attitude reference then stands still while the vehicle accelerates, the attitude loop
+tracks it through its slow pole (-3.3 rad/s for pitch: s² + b·K_d·s + b·K_p), and the
+vehicle overshoots in a limit cycle. Flight stacks never hand a raw step to the position PD:
+ArduPilot shapes it with a square-root controller and PX4 with a jerk-limited trajectory.
+
+This shaper moves the reference toward the target with acceleration at most ``acc_max`` and
+speed at most ``vel_max``, braking on the square-root curve v = sqrt(2·a·d) and converging
+exponentially (rate ``k``) in the last ``a/k²`` metres, so it never overshoots. A critically
+damped second-order filter (``w_f``) follows it, so that the reference acceleration is
+continuous: Table I's k_x^p = 13 rad/m leaves a linear band of 0.52/13 = 4 cm before the tilt
+limit, and a jump in reference acceleration alone would push the error out of it. The filter's
+impulse response is positive, so it does not overshoot either. The position loop gets the
+filtered reference with its velocity and acceleration, so the error e = x - r and its
+derivatives stay those of eq. (6). Turned off (POS_SHAPE 0) the raw step goes through, as in
+the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ShaperLimits:
+    vel_max: float = 2.0  # m/s
+    acc_max: float = 3.0  # m/s², about 0.3 g: 17° of tilt, leaving margin under the limit
+    k: float = 4.0  # 1/s, gain of the final linear approach
+    w_f: float = 8.0  # rad/s, natural frequency of the smoothing filter
+
+
+class AxisShaper:
+    """One axis: output position ``r`` [m], velocity ``v`` [m/s], acceleration ``a`` [m/s²]."""
+
+    def __init__(self, r: float = 0.0) -> None:
+        self.reset(r)
+
+    def reset(self, r: float) -> None:
+        self.r, self.v, self.a = r, 0.0, 0.0
+        self._r_s, self._v_s = r, 0.0  # square-root stage
+
+    def update(self, target: float, dt: float, lim: ShaperLimits) -> None:
+        """Advance by ``dt`` seconds toward ``target``."""
+        d = target - self._r_s
+        linear = lim.acc_max / (lim.k * lim.k)
+        if abs(d) <= linear:
+            v_t = lim.k * d
+        else:
+            v_t = math.copysign(math.sqrt(2.0 * lim.acc_max * (abs(d) - 0.5 * linear)), d)
+        v_t = min(max(v_t, -lim.vel_max), lim.vel_max)
+        a_s = min(max((v_t - self._v_s) / dt, -lim.acc_max), lim.acc_max)
+        self._v_s += a_s * dt
+        self._r_s += self._v_s * dt
+        # Smoothing filter r'' = w²(r_s - r) - 2w r', semi-implicit Euler (w·dt << 2).
+        w = lim.w_f
+        self.a = w * w * (self._r_s - self.r) - 2.0 * w * self.v
+        self.v += self.a * dt
+        self.r += self.v * dt

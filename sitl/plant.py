@@ -1,0 +1,86 @@
+"""The simulated vehicle: integrates a model of ``sitl.dynamics`` and adds the ground.
+
+Contract: ``Plant.step(omega, q)`` takes four rotor speed commands [rad/s] and the equivalent
+disturbance q (6, units of eq. 4), advances the state by one fixed step ``dt`` and returns it.
+Rotor speeds are clipped to ``[0, omega_max]``, so thrust saturates. Nothing here reads a clock.
+Backend ``python`` is the readable reference; ``numba`` runs the same equations compiled.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from sitl.airframe import Airframe
+from sitl.dynamics import MODELS, N_STATES
+from sitl.integrator import rk4_step
+
+LANDED_STATE = (0.0,) * N_STATES
+BACKENDS = ("python", "numba")
+
+
+class Plant:
+    """Fixed-step RK4 integration of the quadrotor model, starting landed at the origin.
+
+    The ground is the plane z = 0 (z up). When a step ends below it or moving into it, the
+    vehicle is put back on it at rest, level, keeping its position and heading: it cannot sink,
+    and it stays down while thrust is below weight.
+    """
+
+    def __init__(
+        self,
+        airframe: Airframe,
+        model: str = "nonlinear",
+        rate_hz: float = 1000.0,
+        state: Sequence[float] | None = None,
+        backend: str = "python",
+    ) -> None:
+        if model not in MODELS:
+            raise ValueError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+        if not rate_hz > 0:
+            raise ValueError(f"plant rate must be positive, got {rate_hz!r}")
+        self.airframe = airframe
+        self.model = model
+        self.dt = 1.0 / rate_hz
+        self._f = MODELS[model]
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        self.backend = backend
+        self._compiled = None
+        if backend == "numba":
+            from sitl.fast import CompiledStep  # imports numba: about a second
+
+            self._compiled = CompiledStep(model, airframe, self.dt)
+        self.state: tuple[float, ...] = (
+            tuple(float(v) for v in state) if state is not None else LANDED_STATE
+        )
+        if len(self.state) != N_STATES:
+            raise ValueError(f"state must have {N_STATES} entries, got {len(self.state)}")
+        self.omega: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)  # rad/s, after clipping
+        self._command: Sequence[float] | None = None
+
+    @property
+    def on_ground(self) -> bool:
+        return self.state[2] <= 0.0
+
+    def step(self, omega: Sequence[float], q: Sequence[float], t: float = 0.0) -> tuple[float, ...]:
+        """Advance one step of ``dt`` from time ``t`` with rotor speeds and disturbance held."""
+        if omega is not self._command:  # a new command: clip it once, not every step
+            w_max = self.airframe.omega_max
+            self._command = omega
+            self.omega = tuple(
+                0.0 if wi < 0.0 else w_max if wi > w_max else float(wi) for wi in omega
+            )
+        w = self.omega
+        if self._compiled is not None:
+            x = self._compiled(self.state, w, q)
+        else:
+            x = rk4_step(self._f, t, self.state, self.dt, w, q, self.airframe)
+        if x[2] < 0.0 or (x[2] == 0.0 and x[8] < 0.0):
+            x = ground_contact(x)
+        self.state = x
+        return x
+
+
+def ground_contact(x: Sequence[float]) -> tuple[float, ...]:
+    """The state put back on the ground: z = 0, level, at rest, same x, y and heading."""
+    return (x[0], x[1], 0.0, 0.0, 0.0, x[5], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

@@ -1,0 +1,203 @@
+"""``quad-sitl``: the command-line front end.
+
+Subcommands: ``step``, ``reproduce``, ``poles``, ``bench``, ``params``. A user mistake (unknown
+parameter, value out of range, bad file) prints one line and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from autopilot.params import (
+    PARAMS,
+    ParameterError,
+    ParameterSet,
+    format_param_file,
+    parse_assignments,
+    read_param_file,
+)
+
+DISTURBANCES = {"none": 0, "step": 1, "sine": 2, "random": 3, "paper": 3}
+EXIT_USAGE = 2
+
+
+class UserError(Exception):
+    """A mistake of the user's, reported in one line without a traceback."""
+
+
+def _load_params(args: argparse.Namespace) -> ParameterSet:
+    values: dict[str, float | int] = {}
+    if getattr(args, "params", None):
+        values.update(read_param_file(args.params))
+    if getattr(args, "disturbance", None):
+        values["DIST_KIND"] = DISTURBANCES[args.disturbance]
+    values.update(parse_assignments(getattr(args, "set", None) or []))
+    return ParameterSet(values)
+
+
+def _load_airframe(args: argparse.Namespace):
+    from sitl.airframe import Airframe, load_airframe
+
+    return load_airframe(args.airframe) if getattr(args, "airframe", None) else Airframe()
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        default=[],
+        help="set a parameter (repeatable); see 'quad-sitl params --defaults'",
+    )
+    p.add_argument("--params", metavar="FILE", help="parameter file, MAVProxy 'NAME VALUE' format")
+    p.add_argument("--airframe", metavar="FILE.toml", help="airframe file (default Luukkonen 2011)")
+    # fmt: skip
+
+
+def cmd_step(args: argparse.Namespace) -> int:
+    from autopilot.experiment import fly_step
+
+    params = _load_params(args)
+    af = _load_airframe(args)
+    result = fly_step(args.axis, args.amplitude, args.duration, params, af, backend=args.backend)
+    if args.plot:
+        from tools.plotting import plot_steps
+
+        plot_steps([result], args.plot, f"step on {args.axis}, amplitude {args.amplitude:g}")
+    summary = result.summary()
+    if args.json:
+        print(json.dumps({k: _json_num(v) for k, v in summary.items()}))
+        return 0
+    m = result.metrics
+    unit = "m" if args.axis in ("x", "y", "z") else "rad"
+    print(f"step {args.axis} {args.amplitude:g} {unit}, {args.duration:g} s simulated in "
+          f"{result.wall_time_s:.2f} s ({summary['realtime_factor']:.0f}x real time)")  # fmt: skip
+    print(f"  steady-state error  {m.percent_error:8.3f} %")
+    print(f"  settling time (2%)  {_fmt_s(m.settling_time_s)}")
+    print(f"  overshoot           {m.overshoot_pct:8.2f} %")
+    print(f"  rise time (10-90%)  {_fmt_s(m.rise_time_s)}")
+    print(f"  RMS error           {m.rms_error:8.4f} {unit}")
+    print(f"  final value         {m.final_value:8.4f} {unit}")
+    if args.plot:
+        print(f"  plot                {args.plot}")
+    return 0
+
+
+def _fmt_s(v: float) -> str:
+    return "   never (does not stay within 2 %)" if math.isnan(v) else f"{v:8.3f} s"
+
+
+def _json_num(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from tools.study import markdown_table, run_study, write_outputs
+
+    base = _load_params(args).changed()
+    rows = run_study(base, backend=args.backend)
+    paths = write_outputs(rows, Path(args.out))
+    print(markdown_table([r.record() for r in rows]))
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def cmd_poles(args: argparse.Namespace) -> int:
+    from autopilot.gains import Gains, Limits
+    from autopilot.linear import cascade_poles
+    from autopilot.simulation import plant_airframe
+
+    params = _load_params(args)
+    af = plant_airframe(params, _load_airframe(args))
+    poles = cascade_poles(Gains.from_params(params), Limits.from_params(params), af)
+    mode = "error rate d(i - r_i)/dt" if params["ATT_D_MODE"] == 0 else "measured rate only"
+    print(f"closed-loop poles of the linear cascade [rad/s], attitude D term on the {mode}:")
+    unstable = [p.axis for p in poles.values() if not p.stable]
+    for p in poles.values():
+        print("  " + p.describe())
+    if unstable:
+        print(f"WARNING: unstable axes: {', '.join(unstable)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from tools.bench import run_bench
+
+    return run_bench(args.duration, args.backend)
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    if args.defaults:
+        sys.stdout.write(format_param_file(
+            {p.name: p.default for p in PARAMS},
+            header="quad-sitl default parameters (MAVProxy format: NAME VALUE)",
+        ))  # fmt: skip
+        return 0
+    params = _load_params(args)
+    sys.stdout.write(format_param_file(params.as_dict()))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="quad-sitl",
+        description="Software-in-the-loop quadrotor flying the PD cascade of Gilbert & Varghese.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("step", help="fly one step from hover and print its metrics")
+    p.add_argument("--axis", required=True, choices=["x", "y", "z", "roll", "pitch", "yaw"])
+    p.add_argument("--amplitude", type=float, required=True, help="m for x, y, z; rad otherwise")
+    p.add_argument("--duration", type=float, default=8.0, help="simulated seconds (default 8)")
+    p.add_argument(
+        "--disturbance",
+        choices=list(DISTURBANCES),
+        help="'paper' is the paper's random disturbance (250 mg, 10 Hz)",
+    )
+    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--backend", choices=["python", "numba"], default="python")
+    _add_common(p)
+    p.set_defaults(func=cmd_step)
+
+    p = sub.add_parser("reproduce", help="run the paper's study: Figs. 3-6 and Table II")
+    p.add_argument("--out", default="reproduce_out", metavar="DIR")
+    p.add_argument("--backend", choices=["python", "numba"], default="python")
+    _add_common(p)
+    p.set_defaults(func=cmd_reproduce, disturbance=None)
+
+    p = sub.add_parser("poles", help="closed-loop poles of each axis of the linear cascade")
+    _add_common(p)
+    p.set_defaults(func=cmd_poles, disturbance=None)
+
+    p = sub.add_parser("bench", help="simulated seconds per wall second, headless")
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
+    p.add_argument("--backend", choices=["all", "python", "numba"], default="all")
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("params", help="print parameters as a MAVProxy parameter file")
+    p.add_argument("--defaults", action="store_true", help="print the defaults")
+    _add_common(p)
+    p.set_defaults(func=cmd_params, disturbance=None)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ParameterError, UserError, ValueError, RuntimeError) as exc:
+        print(f"quad-sitl: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,51 @@
+"""Figures of step responses: reference against response, one panel per axis."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from autopilot.experiment import POSITION_AXES, StepResult
+
+UNITS = {"x": "m", "y": "m", "z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError:
+        raise RuntimeError("plots need matplotlib: pip install 'quad-sitl[plots]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_steps(results: Sequence[StepResult], path: str | Path, title: str) -> Path:
+    """One panel per result: the step, the shaped reference (positions) and the response."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(results), 1, figsize=(7, 2.4 * len(results)), squeeze=False)
+    for ax, r in zip(axes[:, 0], results, strict=True):
+        tr = r.trajectory
+        ax.plot(tr.t, [r.amplitude] * len(tr.t), "k--", lw=1, label="step reference")
+        if r.axis in POSITION_AXES:
+            i = POSITION_AXES.index(r.axis)
+            shaped = tr.ref[:, 3 + i] - tr.ref[0, 3 + i]
+            ax.plot(tr.t, shaped, color="0.6", lw=1, label="shaped reference")
+        ax.plot(tr.t, r.response, lw=1.5, label="response")
+        m = r.metrics
+        ax.set_ylabel(f"{r.axis} [{UNITS[r.axis]}]")
+        ax.set_title(
+            f"{r.axis}: error {m.percent_error:.2f} %, settling {m.settling_time_s:.2f} s, "
+            f"overshoot {m.overshoot_pct:.1f} %",
+            fontsize=9,
+        )
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=8, loc="lower right")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

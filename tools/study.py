@@ -1,0 +1,178 @@
+"""The paper's study (Section IV): Figs. 3-6 and Table II, run on this project's plant.
+
+Cases, all unit steps from hover on the nonlinear plant:
+
+1. nominal: Table I gains, no disturbance; positions (Fig. 3) and attitudes (Fig. 4);
+2. disturbed: Table I gains under the paper's random disturbance (Fig. 5);
+3. retuned: gains retuned under the disturbance (Fig. 6, Table II). The paper found its gains
+   by trial and error and printed only k^p = 30, 30, 35 legibly (Table II lost a column), so
+   this study retunes by a small grid search of (k^p, k^d) per position axis, scored by RMS
+   tracking error under the disturbance on seeds other than the one it reports (so the
+   reported run is held out). It also flies the paper's printed k^p with the best k^d found.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from autopilot.experiment import POSITION_AXES, StepResult, fly_step
+from autopilot.params import ParameterSet
+from tools.progress import Progress
+
+POSITION_DURATION = 10.0  # s
+ATTITUDE_DURATION = 5.0  # s
+PAPER_DISTURBANCE = {"DIST_KIND": 3}  # random, DIST_MAG 250 mg, DIST_RATE_HZ 10
+GAIN_NAMES = {
+    "x": ("POS_X_KP", "POS_X_KD"),
+    "y": ("POS_Y_KP", "POS_Y_KD"),
+    "z": ("POS_Z_KP", "POS_Z_KD"),
+    "roll": ("ATT_ROLL_KP", "ATT_ROLL_KD"),
+    "pitch": ("ATT_PITCH_KP", "ATT_PITCH_KD"),
+    "yaw": ("ATT_YAW_KP", "ATT_YAW_KD"),
+}
+GRID = {
+    "x": ([4.0, 8.0, 13.0, 20.0, 30.0], [1.0, 2.0, 3.0, 5.0, 8.0]),
+    "y": ([4.0, 8.0, 13.0, 20.0, 30.0], [1.0, 2.5, 4.0, 6.0, 8.0]),
+    "z": ([13.0, 20.0, 35.0, 50.0], [3.0, 5.0, 8.0, 12.0]),
+}
+SEARCH_SEEDS = (1, 2)
+REPORT_SEED = 0
+# Table II as printed: three numbers under four headings (k^p, k^d, percent error, settling).
+PAPER_TABLE_II = {"x": (30, 5, 1), "y": (30, 1, 3), "z": (35, 2, 1)}
+PAPER_KP = {"x": 30.0, "y": 30.0, "z": 35.0}
+
+
+@dataclass
+class Row:
+    case: str
+    axis: str
+    kp: float
+    kd: float
+    result: StepResult
+
+    def record(self) -> dict[str, object]:
+        m = self.result.metrics
+        return {
+            "case": self.case,
+            "axis": self.axis,
+            "kp": self.kp,
+            "kd": self.kd,
+            "percent_error": round(m.percent_error, 3),
+            "settling_time_s": _r(m.settling_time_s),
+            "overshoot_pct": round(m.overshoot_pct, 2),
+            "rise_time_s": _r(m.rise_time_s),
+            "rms_error": round(m.rms_error, 4),
+            "paper_table_ii": " ".join(map(str, PAPER_TABLE_II[self.axis]))
+            if self.axis in PAPER_TABLE_II and self.case != "nominal"
+            else "",
+        }
+
+
+def _r(v: float) -> float | str:
+    return "never" if math.isnan(v) else round(v, 3)
+
+
+def _gains(axis: str, params: ParameterSet) -> tuple[float, float]:
+    kp, kd = GAIN_NAMES[axis]
+    return float(params[kp]), float(params[kd])
+
+
+def _fly(axis: str, values: dict[str, float], duration: float, backend: str) -> StepResult:
+    return fly_step(axis, 1.0, duration, ParameterSet(values), backend=backend)
+
+
+def retune(axis: str, base: dict[str, float], backend: str, progress: Progress) -> tuple:
+    """Best (k^p, k^d) of the grid by mean RMS error over the search seeds."""
+    kp_name, kd_name = GAIN_NAMES[axis]
+    best = None
+    for kp, kd in itertools.product(*GRID[axis]):
+        scores = []
+        for seed in SEARCH_SEEDS:
+            v = {**base, **PAPER_DISTURBANCE, "DIST_SEED": seed, kp_name: kp, kd_name: kd}
+            scores.append(_fly(axis, v, POSITION_DURATION, backend).metrics.rms_error)
+        progress.advance(f"{axis} kp={kp:g} kd={kd:g}")
+        score = sum(scores) / len(scores)
+        if best is None or score < best[0]:
+            best = (score, kp, kd)
+    return best[1], best[2]
+
+
+def run_study(base: dict[str, float] | None = None, backend: str = "python",
+              show_progress: bool = True) -> list[Row]:  # fmt: skip
+    base = dict(base or {})
+    n_grid = sum(len(a) * len(b) for a, b in GRID.values())
+    progress = Progress(6 + 3 + n_grid + 6, "reproduce")
+    progress.enabled = progress.enabled and show_progress
+    nominal = ParameterSet(base)
+    rows: list[Row] = []
+    for axis in ("x", "y", "z", "roll", "pitch", "yaw"):
+        dur = POSITION_DURATION if axis in POSITION_AXES else ATTITUDE_DURATION
+        rows.append(Row("nominal", axis, *_gains(axis, nominal), _fly(axis, base, dur, backend)))
+        progress.advance(f"nominal {axis}")
+    disturbed = {**base, **PAPER_DISTURBANCE, "DIST_SEED": REPORT_SEED}
+    for axis in POSITION_AXES:
+        r = _fly(axis, disturbed, POSITION_DURATION, backend)
+        rows.append(Row("disturbed", axis, *_gains(axis, nominal), r))
+        progress.advance(f"disturbed {axis}")
+    for axis in POSITION_AXES:
+        kp, kd = retune(axis, base, backend, progress)
+        kp_name, kd_name = GAIN_NAMES[axis]
+        r = _fly(axis, {**disturbed, kp_name: kp, kd_name: kd}, POSITION_DURATION, backend)
+        rows.append(Row("retuned", axis, kp, kd, r))
+        progress.advance(f"retuned {axis}")
+        pk = PAPER_KP[axis]
+        r = _fly(axis, {**disturbed, kp_name: pk, kd_name: kd}, POSITION_DURATION, backend)
+        rows.append(Row("paper_kp", axis, pk, kd, r))
+        progress.advance(f"paper k^p {axis}")
+    return rows
+
+
+def write_outputs(rows: list[Row], out: Path) -> list[Path]:
+    """Figures as PNG, metrics as CSV and Markdown; returns the paths written."""
+    from tools.plotting import plot_steps
+
+    out.mkdir(parents=True, exist_ok=True)
+    by = {(r.case, r.axis): r.result for r in rows}
+    figs = [
+        ("fig3_nominal_position.png", "nominal", POSITION_AXES,
+         "Fig. 3: nominal position controller, no disturbance (Table I)"),
+        ("fig4_nominal_attitude.png", "nominal", ("roll", "pitch", "yaw"),
+         "Fig. 4: nominal attitude controller, no disturbance (Table I)"),
+        ("fig5_disturbed.png", "disturbed", POSITION_AXES,
+         "Fig. 5: Table I gains under the random disturbance (250 mg, 10 Hz)"),
+        ("fig6_retuned.png", "retuned", POSITION_AXES,
+         "Fig. 6: retuned gains under the random disturbance"),
+    ]  # fmt: skip
+    paths = []
+    for name, case, axes, title in figs:
+        paths.append(plot_steps([by[(case, a)] for a in axes], out / name, title))
+    records = [r.record() for r in rows]
+    csv_path = out / "metrics.csv"
+    with csv_path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(records[0]))
+        w.writeheader()
+        w.writerows(records)
+    md_path = out / "metrics.md"
+    md_path.write_text(markdown_table(records))
+    return [*paths, csv_path, md_path]
+
+
+def markdown_table(records: list[dict[str, object]]) -> str:
+    head = ["case", "axis", "kp", "kd", "percent_error", "settling_time_s", "overshoot_pct",
+            "rise_time_s", "rms_error", "paper_table_ii"]  # fmt: skip
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for r in records:
+        lines.append("| " + " | ".join(str(r[h]) for h in head) + " |")
+    note = (
+        "\n`paper_table_ii` is Table II as printed: three numbers under four headings "
+        "(k^p, k^d, percent error, settling time); one column was lost in extraction, so "
+        "which is missing is not known. `never`: the response does not stay inside ±2 %.\n"
+    )
+    return "\n".join(lines) + "\n" + note

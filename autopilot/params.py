@@ -180,7 +180,7 @@ def coerce(name: str, value: object) -> float | int:
             raise ParameterError(
                 f"{s.name}: {value:g} is not an integer; valid range {s.range_text()}"
             )
-        return int(round(value))
+        return round(value)
     return value
 
 

@@ -146,7 +146,7 @@ class Simulation:
 
     def run(self, duration: float, record_every: int = 1) -> Trajectory:
         """Fly ``duration`` seconds with the current reference, recording every n-th tick."""
-        n = int(round(duration / self.plant.dt))
+        n = round(duration / self.plant.dt)
         ts, xs, refs, ws = [], [], [], []
         ref = self.reference
         shapers = self.cascade.shapers

@@ -94,7 +94,7 @@ class Disturbance:
             return tuple(p * s for p in self.peak)
         # random: sample k covers [t0 + k/rate, t0 + (k+1)/rate); the epsilon keeps a time that
         # lands exactly on a boundary (up to rounding) in the new interval.
-        k = int(math.floor((t - cfg.t0) * cfg.rate_hz + 1e-9))
+        k = math.floor((t - cfg.t0) * cfg.rate_hz + 1e-9)
         while k >= len(self._samples):
             block = self._rng.uniform(-1.0, 1.0, size=(self._BLOCK, 6))
             self._samples = np.vstack([self._samples, block])

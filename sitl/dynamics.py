@@ -128,7 +128,7 @@ def nonlinear_dynamics(
 def linear_dynamics(
     t: float, x: Sequence[float], omega: Sequence[float], q: Sequence[float], af: Airframe
 ) -> tuple[float, ...]:
-    """``f(t, x, omega, q, af)``: derivative of the hover-linear model for rotor speeds ``omega``."""
+    """``f(t, x, omega, q, af)``: derivative of the hover-linear model for rotor speeds."""
     u = rotor_inputs(omega, af)
     return linear_accel(x, *u, q, af.mass, af.arm_length, af.Ixx, af.Iyy, af.Izz, af.J_R)
 

@@ -55,7 +55,6 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--params", metavar="FILE", help="parameter file, MAVProxy 'NAME VALUE' format")
     p.add_argument("--airframe", metavar="FILE.toml", help="airframe file (default Luukkonen 2011)")
-    # fmt: skip
 
 
 def cmd_step(args: argparse.Namespace) -> int:

@@ -27,13 +27,19 @@ class Gains:
     @classmethod
     def from_params(cls, p: ParameterSet) -> Gains:
         return cls(
-            x_kp=p["POS_X_KP"], x_kd=p["POS_X_KD"],
-            y_kp=p["POS_Y_KP"], y_kd=p["POS_Y_KD"],
-            z_kp=p["POS_Z_KP"], z_kd=p["POS_Z_KD"],
-            roll_kp=p["ATT_ROLL_KP"], roll_kd=p["ATT_ROLL_KD"],
-            pitch_kp=p["ATT_PITCH_KP"], pitch_kd=p["ATT_PITCH_KD"],
-            yaw_kp=p["ATT_YAW_KP"], yaw_kd=p["ATT_YAW_KD"],
-        )  # fmt: skip
+            x_kp=p["POS_X_KP"],
+            x_kd=p["POS_X_KD"],
+            y_kp=p["POS_Y_KP"],
+            y_kd=p["POS_Y_KD"],
+            z_kp=p["POS_Z_KP"],
+            z_kd=p["POS_Z_KD"],
+            roll_kp=p["ATT_ROLL_KP"],
+            roll_kd=p["ATT_ROLL_KD"],
+            pitch_kp=p["ATT_PITCH_KP"],
+            pitch_kd=p["ATT_PITCH_KD"],
+            yaw_kp=p["ATT_YAW_KP"],
+            yaw_kd=p["ATT_YAW_KD"],
+        )
 
 
 @dataclass(frozen=True)

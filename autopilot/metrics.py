@@ -22,6 +22,7 @@ class StepMetrics:
     overshoot_pct: float  # %, peak beyond the reference, 0 if none
     rise_time_s: float  # s, 10 % to 90 % of the amplitude
     rms_error: float  # same unit as y, RMS of (reference - y) over the whole record
+    steady_rms_error: float  # same unit as y, RMS of (reference - y) over the second half
     final_value: float  # same unit as y, mean over the last 5 % of the record, minus y0
 
     def as_dict(self) -> dict[str, float]:
@@ -57,5 +58,6 @@ def step_metrics(
         overshoot_pct=overshoot,
         rise_time_s=rise,
         rms_error=float(np.sqrt(np.mean((amplitude - e) ** 2))),
+        steady_rms_error=float(np.sqrt(np.mean((amplitude - e[len(e) // 2 :]) ** 2))),
         final_value=final,
     )

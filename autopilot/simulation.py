@@ -157,13 +157,25 @@ class Simulation:
                 ts.append(self.t)
                 xs.append(self.plant.state)
                 refs.append(
-                    (ref.x, ref.y, ref.z, shapers[0].r, shapers[1].r, shapers[2].r,
-                     tg.phi_r, tg.theta_r, tg.psi_r)
-                )  # fmt: skip
+                    (
+                        ref.x,
+                        ref.y,
+                        ref.z,
+                        shapers[0].r,
+                        shapers[1].r,
+                        shapers[2].r,
+                        tg.phi_r,
+                        tg.theta_r,
+                        tg.psi_r,
+                    )
+                )
                 ws.append(self._omega)
             if i < n:
                 self.step()
         return Trajectory(
-            np.array(ts), np.array(xs), np.array(refs), np.array(ws),
+            np.array(ts),
+            np.array(xs),
+            np.array(refs),
+            np.array(ws),
             wall_time_s=time.perf_counter() - wall0,
-        )  # fmt: skip
+        )

@@ -36,7 +36,9 @@ class Airframe:
             if f.name == "name":
                 continue
             value = getattr(self, f.name)
-            if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+            # J_R may be zero (no gyroscopic term); everything else must be positive.
+            ok = isinstance(value, int | float) and math.isfinite(value)
+            if not ok or value < 0 or (value == 0 and f.name != "J_R"):
                 raise ValueError(
                     f"airframe field {f.name} must be a positive finite number, got {value!r}"
                 )

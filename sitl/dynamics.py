@@ -26,9 +26,19 @@ from collections.abc import Sequence
 from sitl.airframe import Airframe, G
 
 STATE_NAMES = (
-    "x", "y", "z", "phi", "theta", "psi",
-    "xd", "yd", "zd", "phid", "thetad", "psid",
-)  # fmt: skip
+    "x",
+    "y",
+    "z",
+    "phi",
+    "theta",
+    "psi",
+    "xd",
+    "yd",
+    "zd",
+    "phid",
+    "thetad",
+    "psid",
+)
 N_STATES = 12
 DISTURBANCE_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 ZERO_DISTURBANCE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -83,12 +93,10 @@ def nonlinear_accel(
         (cphi * sth * cpsi + sphi * spsi) * a + G * q[0],  # eq. (1) and q_x of eq. (4)
         (cphi * sth * spsi - sphi * cpsi) * a - G * q[1],
         cphi * cth * a - G + q[2] / m,
-        thetad * psid * (Iyy - Izz) / Ixx + J_R / Ixx * thetad * Omega_R
-        + L / Ixx * (u_phi + q[3]),
-        phid * psid * (Izz - Ixx) / Iyy - J_R / Iyy * phid * Omega_R
-        + L / Iyy * (u_theta + q[4]),
+        thetad * psid * (Iyy - Izz) / Ixx + J_R / Ixx * thetad * Omega_R + L / Ixx * (u_phi + q[3]),
+        phid * psid * (Izz - Ixx) / Iyy - J_R / Iyy * phid * Omega_R + L / Iyy * (u_theta + q[4]),
         phid * thetad * (Ixx - Iyy) / Izz + (u_psi + q[5]) / Izz,
-    )  # fmt: skip
+    )
 
 
 def linear_accel(

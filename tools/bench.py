@@ -48,6 +48,8 @@ def run_bench(duration: float, backend: str = "all") -> int:
             print(f"  {b:<7} not installed (pip install 'quad-sitl[fast]')")
             continue
         flag = "meets" if factor >= TARGET else "below"
-        print(f"  {b:<7} {factor:8.1f}x real time  ({flag} the {TARGET:g}x target; "
-              f"setup {setup:.2f} s)")  # fmt: skip
+        print(
+            f"  {b:<7} {factor:8.1f}x real time  ({flag} the {TARGET:g}x target; "
+            f"setup {setup:.2f} s)"
+        )
     return 0

@@ -73,13 +73,16 @@ def cmd_step(args: argparse.Namespace) -> int:
         return 0
     m = result.metrics
     unit = "m" if args.axis in ("x", "y", "z") else "rad"
-    print(f"step {args.axis} {args.amplitude:g} {unit}, {args.duration:g} s simulated in "
-          f"{result.wall_time_s:.2f} s ({summary['realtime_factor']:.0f}x real time)")  # fmt: skip
+    print(
+        f"step {args.axis} {args.amplitude:g} {unit}, {args.duration:g} s simulated in "
+        f"{result.wall_time_s:.2f} s ({summary['realtime_factor']:.0f}x real time)"
+    )
     print(f"  steady-state error  {m.percent_error:8.3f} %")
     print(f"  settling time (2%)  {_fmt_s(m.settling_time_s)}")
     print(f"  overshoot           {m.overshoot_pct:8.2f} %")
     print(f"  rise time (10-90%)  {_fmt_s(m.rise_time_s)}")
     print(f"  RMS error           {m.rms_error:8.4f} {unit}")
+    print(f"  RMS, second half    {m.steady_rms_error:8.4f} {unit}")
     print(f"  final value         {m.final_value:8.4f} {unit}")
     if args.plot:
         print(f"  plot                {args.plot}")
@@ -132,10 +135,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def cmd_params(args: argparse.Namespace) -> int:
     if args.defaults:
-        sys.stdout.write(format_param_file(
-            {p.name: p.default for p in PARAMS},
-            header="quad-sitl default parameters (MAVProxy format: NAME VALUE)",
-        ))  # fmt: skip
+        sys.stdout.write(
+            format_param_file(
+                {p.name: p.default for p in PARAMS},
+                header="quad-sitl default parameters (MAVProxy format: NAME VALUE)",
+            )
+        )
         return 0
     params = _load_params(args)
     sys.stdout.write(format_param_file(params.as_dict()))

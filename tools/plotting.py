@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -35,8 +36,9 @@ def plot_steps(results: Sequence[StepResult], path: str | Path, title: str) -> P
         ax.plot(tr.t, r.response, lw=1.5, label="response")
         m = r.metrics
         ax.set_ylabel(f"{r.axis} [{UNITS[r.axis]}]")
+        settle = "never" if math.isnan(m.settling_time_s) else f"{m.settling_time_s:.2f} s"
         ax.set_title(
-            f"{r.axis}: error {m.percent_error:.2f} %, settling {m.settling_time_s:.2f} s, "
+            f"{r.axis}: error {m.percent_error:.2f} %, 2 % settling {settle}, "
             f"overshoot {m.overshoot_pct:.1f} %",
             fontsize=9,
         )

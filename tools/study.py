@@ -6,9 +6,11 @@ Cases, all unit steps from hover on the nonlinear plant:
 2. disturbed: Table I gains under the paper's random disturbance (Fig. 5);
 3. retuned: gains retuned under the disturbance (Fig. 6, Table II). The paper found its gains
    by trial and error and printed only k^p = 30, 30, 35 legibly (Table II lost a column), so
-   this study retunes by a small grid search of (k^p, k^d) per position axis, scored by RMS
-   tracking error under the disturbance on seeds other than the one it reports (so the
-   reported run is held out). It also flies the paper's printed k^p with the best k^d found.
+   this study retunes by a small grid search of (k^p, k^d) per position axis, scored by the
+   RMS tracking error over the second half of the flight (disturbance rejection, once the
+   step is done; a response that has not reached the step scores badly too) on seeds other
+   than the one it reports, so the reported run is held out. It also flies the paper's
+   printed k^p with the best k^d found.
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ class Row:
             "overshoot_pct": round(m.overshoot_pct, 2),
             "rise_time_s": _r(m.rise_time_s),
             "rms_error": round(m.rms_error, 4),
+            "steady_rms_error": round(m.steady_rms_error, 4),
             "paper_table_ii": " ".join(map(str, PAPER_TABLE_II[self.axis]))
             if self.axis in PAPER_TABLE_II and self.case != "nominal"
             else "",
@@ -86,14 +89,14 @@ def _fly(axis: str, values: dict[str, float], duration: float, backend: str) -> 
 
 
 def retune(axis: str, base: dict[str, float], backend: str, progress: Progress) -> tuple:
-    """Best (k^p, k^d) of the grid by mean RMS error over the search seeds."""
+    """Best (k^p, k^d) of the grid by mean steady RMS error over the search seeds."""
     kp_name, kd_name = GAIN_NAMES[axis]
     best = None
     for kp, kd in itertools.product(*GRID[axis]):
         scores = []
         for seed in SEARCH_SEEDS:
             v = {**base, **PAPER_DISTURBANCE, "DIST_SEED": seed, kp_name: kp, kd_name: kd}
-            scores.append(_fly(axis, v, POSITION_DURATION, backend).metrics.rms_error)
+            scores.append(_fly(axis, v, POSITION_DURATION, backend).metrics.steady_rms_error)
         progress.advance(f"{axis} kp={kp:g} kd={kd:g}")
         score = sum(scores) / len(scores)
         if best is None or score < best[0]:
@@ -101,8 +104,9 @@ def retune(axis: str, base: dict[str, float], backend: str, progress: Progress) 
     return best[1], best[2]
 
 
-def run_study(base: dict[str, float] | None = None, backend: str = "python",
-              show_progress: bool = True) -> list[Row]:  # fmt: skip
+def run_study(
+    base: dict[str, float] | None = None, backend: str = "python", show_progress: bool = True
+) -> list[Row]:
     base = dict(base or {})
     n_grid = sum(len(a) * len(b) for a, b in GRID.values())
     progress = Progress(6 + 3 + n_grid + 6, "reproduce")
@@ -138,15 +142,31 @@ def write_outputs(rows: list[Row], out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     by = {(r.case, r.axis): r.result for r in rows}
     figs = [
-        ("fig3_nominal_position.png", "nominal", POSITION_AXES,
-         "Fig. 3: nominal position controller, no disturbance (Table I)"),
-        ("fig4_nominal_attitude.png", "nominal", ("roll", "pitch", "yaw"),
-         "Fig. 4: nominal attitude controller, no disturbance (Table I)"),
-        ("fig5_disturbed.png", "disturbed", POSITION_AXES,
-         "Fig. 5: Table I gains under the random disturbance (250 mg, 10 Hz)"),
-        ("fig6_retuned.png", "retuned", POSITION_AXES,
-         "Fig. 6: retuned gains under the random disturbance"),
-    ]  # fmt: skip
+        (
+            "fig3_nominal_position.png",
+            "nominal",
+            POSITION_AXES,
+            "Fig. 3: nominal position controller, no disturbance (Table I)",
+        ),
+        (
+            "fig4_nominal_attitude.png",
+            "nominal",
+            ("roll", "pitch", "yaw"),
+            "Fig. 4: nominal attitude controller, no disturbance (Table I)",
+        ),
+        (
+            "fig5_disturbed.png",
+            "disturbed",
+            POSITION_AXES,
+            "Fig. 5: Table I gains under the random disturbance (250 mg, 10 Hz)",
+        ),
+        (
+            "fig6_retuned.png",
+            "retuned",
+            POSITION_AXES,
+            "Fig. 6: retuned gains under the random disturbance",
+        ),
+    ]
     paths = []
     for name, case, axes, title in figs:
         paths.append(plot_steps([by[(case, a)] for a in axes], out / name, title))
@@ -162,8 +182,19 @@ def write_outputs(rows: list[Row], out: Path) -> list[Path]:
 
 
 def markdown_table(records: list[dict[str, object]]) -> str:
-    head = ["case", "axis", "kp", "kd", "percent_error", "settling_time_s", "overshoot_pct",
-            "rise_time_s", "rms_error", "paper_table_ii"]  # fmt: skip
+    head = [
+        "case",
+        "axis",
+        "kp",
+        "kd",
+        "percent_error",
+        "settling_time_s",
+        "overshoot_pct",
+        "rise_time_s",
+        "rms_error",
+        "steady_rms_error",
+        "paper_table_ii",
+    ]
     lines = [
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),

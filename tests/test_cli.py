@@ -1,0 +1,117 @@
+"""The command line, run as a user runs it."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def run(*args, timeout=300):
+    return subprocess.run(
+        [sys.executable, "-m", "tools.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_step_json_has_the_documented_fields():
+    r = run("step", "--axis", "z", "--amplitude", "1", "--duration", "6", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    for key in (
+        "axis",
+        "amplitude",
+        "percent_error",
+        "settling_time_s",
+        "overshoot_pct",
+        "rise_time_s",
+        "rms_error",
+        "final_value",
+        "sim_time_s",
+        "wall_time_s",
+    ):
+        assert key in d
+    assert d["axis"] == "z" and d["amplitude"] == 1.0 and d["percent_error"] < 2.0
+
+
+def test_step_with_set_and_disturbance_changes_the_result():
+    a = json.loads(run("step", "--axis", "y", "--amplitude", "1", "--json").stdout)
+    b = json.loads(
+        run("step", "--axis", "y", "--amplitude", "1", "--json", "--disturbance", "paper").stdout
+    )
+    c = json.loads(
+        run("step", "--axis", "y", "--amplitude", "1", "--json", "--set", "POS_Y_KP=4").stdout
+    )
+    assert b["rms_error"] != a["rms_error"] and c["rise_time_s"] > a["rise_time_s"]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["step", "--axis", "x", "--amplitude", "1", "--set", "POS_X_KP=nan"], "POS_X_KP"),
+        (["step", "--axis", "x", "--amplitude", "1", "--set", "NOPE=1"], "unknown parameter"),
+        (["step", "--axis", "x", "--amplitude", "1", "--set", "POS_X_KP=-3"], "[0, 1000]"),
+        (
+            ["step", "--axis", "x", "--amplitude", "1", "--params", "/nonexistent.parm"],
+            "does not exist",
+        ),
+        (["step", "--axis", "x", "--amplitude", "0"], "amplitude"),
+        (["poles", "--airframe", "/nonexistent.toml"], "does not exist"),
+    ],
+)
+def test_user_errors_are_one_line_without_traceback(args, message):
+    r = run(*args)
+    assert r.returncode == 2
+    assert message in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_poles_warns_on_an_unstable_cascade():
+    ok = run("poles")
+    assert ok.returncode == 0 and "UNSTABLE" not in ok.stdout
+    bad = run("poles", "--set", "ATT_D_MODE=1")
+    assert bad.returncode == 1 and "UNSTABLE" in bad.stdout and "x" in bad.stderr
+
+
+def test_params_defaults_is_a_loadable_file(tmp_path):
+    r = run("params", "--defaults")
+    assert r.returncode == 0
+    f = tmp_path / "defaults.parm"
+    f.write_text(r.stdout)
+    assert "POS_X_KP" in r.stdout
+    r2 = run("step", "--axis", "x", "--amplitude", "0.5", "--params", str(f), "--json")
+    assert r2.returncode == 0, r2.stderr
+
+
+def test_step_plot_writes_a_png(tmp_path):
+    png = tmp_path / "x.png"
+    r = run("step", "--axis", "x", "--amplitude", "1", "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+def test_reproduce_writes_figures_and_tables(tmp_path):
+    r = run("reproduce", "--out", str(tmp_path), timeout=900)
+    assert r.returncode == 0, r.stderr
+    for name in (
+        "fig3_nominal_position.png",
+        "fig4_nominal_attitude.png",
+        "fig5_disturbed.png",
+        "fig6_retuned.png",
+        "metrics.csv",
+        "metrics.md",
+    ):
+        assert (tmp_path / name).stat().st_size > 0
+    csv = (tmp_path / "metrics.csv").read_text().splitlines()
+    assert csv[0].startswith("case,axis,kp,kd,percent_error")
+    assert len(csv) == 1 + 6 + 3 + 3 + 3
+    assert "| retuned | z |" in r.stdout
+
+
+def test_bench_prints_a_realtime_factor():
+    r = run("bench", "--duration", "2", "--backend", "python")
+    assert r.returncode == 0
+    assert "x real time" in r.stdout

@@ -116,6 +116,10 @@ _SETTINGS = [
     ),
     _p("THR_MIN", 0.05, "", 0.0, 0.5, "collective thrust floor, fraction of maximum thrust"),
     _p("THR_MAX", 0.95, "", 0.3, 1.0, "collective thrust ceiling, fraction of maximum thrust"),
+    # Flight modes and failsafe (autopilot/flight.py).
+    _p("LAND_SPEED", 0.5, "m/s", 0.1, 5.0, "descent speed in LAND and at the end of RTL"),
+    _p("RTL_ALT", 15.0, "m", 1.0, 500.0, "height above home at which RTL returns"),
+    _p("FS_GCS_TIMEOUT", 5.0, "s", 0.5, 120.0, "ground-station heartbeat loss before LAND"),
     # Plant.
     _p("SIM_MODEL", 0, "", 0, 1, "plant model: 0 nonlinear eq. (1), 1 hover-linear eq. (3)", int),
     _p("SIM_MASS_SCALE", 1.0, "", 0.2, 5.0, "plant mass factor (controller not told)"),

@@ -169,6 +169,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.set_defaults(func=cmd_step)
 
+    p = sub.add_parser("run", help="start the MAVLink vehicle (real time)")
+    from tools.run import add_arguments, cmd_run
+
+    add_arguments(p)
+    _add_common(p)
+    p.set_defaults(func=cmd_run, disturbance=None)
+
     p = sub.add_parser("reproduce", help="run the paper's study: Figs. 3-6 and Table II")
     p.add_argument("--out", default="reproduce_out", metavar="DIR")
     p.add_argument("--backend", choices=["python", "numba"], default="python")

@@ -1,0 +1,100 @@
+"""The one place where the paper's frames meet MAVLink's.
+
+Paper: world NWU (x north, y west, z up), body FLU, Z-Y-X Euler (phi, theta, psi).
+MAVLink: world NED (x north, y east, z down), body FRD, Z-Y-X Euler (roll, pitch, yaw).
+Both pairs differ by a half turn about x, so:
+
+    x_ned = x,  y_ned = -y,  z_ned = -z
+    roll = phi,  pitch = -theta,  yaw = -psi
+
+A nose-down tilt (+theta, accelerating north) is negative MAVLink pitch; yaw 0 faces north and
++pi/2 faces east. Positions are relative to home; ``geodetic`` turns them into latitude and
+longitude on a flat earth around home, which is exact to millimetres over a few kilometres.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+EARTH_RADIUS = 6378137.0  # m, WGS-84 equatorial
+
+
+def wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def ned_from_nwu(x: float, y: float, z: float) -> tuple[float, float, float]:
+    return x, -y, -z
+
+
+nwu_from_ned = ned_from_nwu  # the conversion is its own inverse
+
+
+def euler_ned_from_paper(phi: float, theta: float, psi: float) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of the FRD body in NED from the paper's (phi, theta, psi)."""
+    return phi, -theta, wrap_pi(-psi)
+
+
+def euler_paper_from_ned(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    return roll, -pitch, wrap_pi(-yaw)
+
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    """(w, x, y, z) of Z-Y-X Euler angles."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def euler_from_quaternion(q: Sequence[float]) -> tuple[float, float, float]:
+    """Z-Y-X Euler angles (roll, pitch, yaw) of a (w, x, y, z) quaternion."""
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0 or not math.isfinite(n):
+        raise ValueError("quaternion has no finite non-zero norm")
+    w, x, y, z = w / n, x / n, y / n, z / n
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+@dataclass(frozen=True)
+class Home:
+    lat: float = -35.363262  # deg (ArduPilot SITL's default home, CMAC)
+    lon: float = 149.165237  # deg
+    alt: float = 584.0  # m above mean sea level
+
+    def geodetic(self, north: float, east: float, down: float) -> tuple[float, float, float]:
+        """(lat deg, lon deg, alt m AMSL) of a NED offset from home."""
+        lat = self.lat + math.degrees(north / EARTH_RADIUS)
+        lon = self.lon + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(self.lat))))
+        return lat, lon, self.alt - down
+
+    def ned(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
+        """NED offset from home of (lat deg, lon deg, alt m AMSL)."""
+        north = math.radians(lat - self.lat) * EARTH_RADIUS
+        east = math.radians(lon - self.lon) * EARTH_RADIUS * math.cos(math.radians(self.lat))
+        return north, east, self.alt - alt
+
+
+def parse_home(text: str) -> Home:
+    """``LAT,LON,ALT`` in degrees and metres."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise ValueError(f"--home expects LAT,LON,ALT, got {text!r}")
+    try:
+        lat, lon, alt = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"--home expects numbers LAT,LON,ALT, got {text!r}") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)):
+        raise ValueError(f"--home {text!r}: latitude or longitude out of range")
+    return Home(lat, lon, alt)

@@ -1,0 +1,48 @@
+"""Who the vehicle says it is: ArduCopter identity, mode numbers and capabilities.
+
+pymavlink, MAVProxy and MAVSDK all read ArduCopter custom-mode numbers when the heartbeat says
+MAV_AUTOPILOT_ARDUPILOTMEGA and MAV_TYPE_QUADROTOR with CUSTOM_MODE_ENABLED in base_mode, so
+one identity is understood the same way by all three.
+"""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from autopilot.flight import Mode
+
+COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1: QGroundControl makes vehicles only for this id
+AUTOPILOT = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+VEHICLE_TYPE = mavlink.MAV_TYPE_QUADROTOR
+
+# ArduCopter's numbers for the modes this vehicle has.
+COPTER_MODE_NUMBERS = {Mode.GUIDED: 4, Mode.LOITER: 5, Mode.RTL: 6, Mode.LAND: 9, Mode.BRAKE: 17}
+MODE_BY_NUMBER = {n: m for m, n in COPTER_MODE_NUMBERS.items()}
+# ArduCopter modes this vehicle does not have, named in refusals.
+OTHER_COPTER_MODES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 7: "CIRCLE",
+                      11: "DRIFT", 13: "SPORT", 14: "FLIP", 15: "AUTOTUNE", 16: "POSHOLD",
+                      18: "THROW", 19: "AVOID_ADSB", 20: "GUIDED_NOGPS", 21: "SMART_RTL"}
+
+# Only what the vehicle really does.
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST  # ints travel as cast floats
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+)
+FIRMWARE_VERSION = (0, 1, 0)
+FIRMWARE_TYPE_OFFICIAL = 255
+
+
+def flight_sw_version() -> int:
+    major, minor, patch = FIRMWARE_VERSION
+    return (major << 24) | (minor << 16) | (patch << 8) | FIRMWARE_TYPE_OFFICIAL
+
+
+def mode_name(number: int) -> str:
+    if number in MODE_BY_NUMBER:
+        return MODE_BY_NUMBER[number].value
+    return OTHER_COPTER_MODES.get(number, f"mode {number}")

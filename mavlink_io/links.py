@@ -1,0 +1,141 @@
+"""UDP links: where the vehicle sends, whom it answers, and how datagrams become messages.
+
+An *out* link sends to a fixed address (a ground station waiting with ``udpin``) and answers
+whoever writes back to its socket. A *listen* link binds an address and serves the clients that
+write to it (``udpout``). Each link has its own MAVLink encoder, so sequence numbers are per
+link, and one parser per peer, so a broken datagram from one client cannot garble another's.
+"""
+
+from __future__ import annotations
+
+import errno
+import ipaddress
+import socket
+import time
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+MAX_DATAGRAMS_PER_POLL = 200  # bounds the receive work of one loop iteration
+PEER_TIMEOUT_S = 5.0  # wall seconds without traffic before a peer no longer counts
+MAX_PEERS = 32
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    kind: str  # "out" or "listen"
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"udp:{self.host}:{self.port}"
+
+
+def parse_endpoint(text: str, kind: str, allow_remote: bool = False) -> Endpoint:
+    """``udp:HOST:PORT`` (or ``HOST:PORT``). Non-loopback hosts need ``allow_remote``."""
+    body = text[4:] if text.startswith("udp:") else text
+    host, sep, port_text = body.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"expected udp:HOST:PORT, got {text!r}")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ValueError(f"{text!r}: port {port_text!r} is not a number") from None
+    if not 0 < port < 65536:
+        raise ValueError(f"{text!r}: port must be in 1..65535")
+    try:
+        addr = ipaddress.ip_address(socket.gethostbyname(host))
+    except (OSError, ValueError):
+        raise ValueError(f"{text!r}: cannot resolve host {host!r}") from None
+    if not addr.is_loopback and not allow_remote:
+        raise ValueError(f"{text!r} is not a loopback address; pass --allow-remote to open it")
+    return Endpoint(kind, str(addr), port)
+
+
+@dataclass
+class Peer:
+    parser: mavlink.MAVLink
+    last_seen: float = field(default_factory=time.monotonic)
+
+
+class UdpLink:
+    """One socket, its peers, its encoder."""
+
+    def __init__(self, endpoint: Endpoint, system_id: int, component_id: int) -> None:
+        self.endpoint = endpoint
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        if endpoint.kind == "listen":
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.sock.bind((endpoint.host, endpoint.port))
+            self.target = None
+        else:
+            bind_host = "127.0.0.1" if ipaddress.ip_address(endpoint.host).is_loopback else ""
+            self.sock.bind((bind_host, 0))
+            self.target = (endpoint.host, endpoint.port)
+        self.peers: dict[tuple[str, int], Peer] = {}
+        self.sent = 0
+        self.received = 0
+        self.send_errors = 0
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def addresses(self) -> list[tuple[str, int]]:
+        out = list(self.peers)
+        if self.target is not None and self.target not in self.peers:
+            out.append(self.target)
+        return out
+
+    def send(self, data: bytes) -> None:
+        for addr in self.addresses():
+            try:
+                self.sock.sendto(data, addr)
+                self.sent += 1
+            except OSError as exc:  # nobody listening yet, or a full buffer: UDP drops
+                if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS):
+                    raise
+                self.send_errors += 1
+
+    def receive(self) -> list[tuple[tuple[str, int], object]]:
+        """Every message waiting (at most MAX_DATAGRAMS_PER_POLL datagrams), with its sender."""
+        out = []
+        for _ in range(MAX_DATAGRAMS_PER_POLL):
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except BlockingIOError:
+                break
+            except OSError:  # ICMP port unreachable from an earlier send, on Linux
+                continue
+            peer = self.peers.get(addr)
+            if peer is None:
+                if len(self.peers) >= MAX_PEERS:
+                    self._forget_stale()
+                    if len(self.peers) >= MAX_PEERS:
+                        continue
+                parser = mavlink.MAVLink(None)
+                parser.robust_parsing = True
+                peer = self.peers[addr] = Peer(parser)
+            peer.last_seen = time.monotonic()
+            self.received += 1
+            try:
+                msgs = peer.parser.parse_buffer(data) or []
+            except Exception:  # a hostile datagram must not take the vehicle down
+                peer.parser = mavlink.MAVLink(None)
+                peer.parser.robust_parsing = True
+                continue
+            out.extend((addr, m) for m in msgs)
+        return out
+
+    def live_peers(self, now: float | None = None) -> int:
+        now = time.monotonic() if now is None else now
+        return sum(1 for p in self.peers.values() if now - p.last_seen < PEER_TIMEOUT_S)
+
+    def _forget_stale(self) -> None:
+        now = time.monotonic()
+        for addr in [a for a, p in self.peers.items() if now - p.last_seen > PEER_TIMEOUT_S]:
+            del self.peers[addr]
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,246 @@
+"""Telemetry: what each message says, how often it streams, and the ArduPilot stream groups.
+
+Every builder reads the flight controller and returns one pymavlink message; nothing here
+sends. Rates are per link, in simulated time; ``SET_MESSAGE_INTERVAL`` and
+``REQUEST_DATA_STREAM`` change them and ``REQUEST_MESSAGE`` sends one message at once.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from autopilot.flight import FlightController, LandedState
+from mavlink_io import frames, identity
+from mavlink_io.frames import Home
+
+M = mavlink
+SENSORS = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_GPS
+    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_AHRS
+    | M.MAV_SYS_STATUS_PREARM_CHECK
+)
+
+# Default rates in Hz, streamed unasked; 0 means on request only.
+DEFAULT_RATES_HZ = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 2.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 10.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 2.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 4.0,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 4.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.2,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: 0.0,
+}
+MAX_RATE_HZ = 200.0  # a faster request is clamped to this
+
+# REQUEST_DATA_STREAM groups, as ArduPilot fills them.
+STREAM_GROUPS = {
+    M.MAV_DATA_STREAM_RAW_SENSORS: [M.MAVLINK_MSG_ID_GPS_RAW_INT],
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: [M.MAVLINK_MSG_ID_SYS_STATUS,
+                                        M.MAVLINK_MSG_ID_GPS_RAW_INT],
+    M.MAV_DATA_STREAM_RC_CHANNELS: [M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW],
+    M.MAV_DATA_STREAM_POSITION: [M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                                 M.MAVLINK_MSG_ID_LOCAL_POSITION_NED],
+    M.MAV_DATA_STREAM_EXTRA1: [M.MAVLINK_MSG_ID_ATTITUDE,
+                               M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION],
+    M.MAV_DATA_STREAM_EXTRA2: [M.MAVLINK_MSG_ID_VFR_HUD],
+    M.MAV_DATA_STREAM_EXTRA3: [M.MAVLINK_MSG_ID_SYSTEM_TIME,
+                               M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                               M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+                               M.MAVLINK_MSG_ID_ATTITUDE_TARGET],
+}  # fmt: skip
+STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = sorted({i for g in STREAM_GROUPS.values() for i in g})
+
+LANDED_STATES = {
+    LandedState.ON_GROUND: M.MAV_LANDED_STATE_ON_GROUND,
+    LandedState.TAKEOFF: M.MAV_LANDED_STATE_TAKEOFF,
+    LandedState.IN_AIR: M.MAV_LANDED_STATE_IN_AIR,
+    LandedState.LANDING: M.MAV_LANDED_STATE_LANDING,
+}
+
+
+class Telemetry:
+    """Builds messages from the flight controller's state (NWU) in MAVLink's frames (NED)."""
+
+    def __init__(self, fc: FlightController, home: Home, mav: mavlink.MAVLink) -> None:
+        self.fc = fc
+        self.home = home
+        self.mav = mav  # used only to build messages; each link packs them itself
+        self.unix_start_us = int(time.time() * 1e6)  # SYSTEM_TIME = this + simulated time
+        self.builders: dict[int, Callable[[], object]] = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
+            M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
+            M.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self.attitude_target,
+            M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: self.position_target_local_ned,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+        }
+
+    # --- helpers --------------------------------------------------------------------------
+
+    @property
+    def time_boot_ms(self) -> int:
+        return int(self.fc.t * 1000) & 0xFFFFFFFF
+
+    def ned(self) -> tuple[float, float, float, float, float, float]:
+        x = self.fc.state
+        n, e, d = frames.ned_from_nwu(x[0], x[1], x[2])
+        vn, ve, vd = frames.ned_from_nwu(x[6], x[7], x[8])
+        return n, e, d, vn, ve, vd
+
+    def euler(self) -> tuple[float, float, float]:
+        x = self.fc.state
+        return frames.euler_ned_from_paper(x[3], x[4], x[5])
+
+    def rates(self) -> tuple[float, float, float]:
+        # The model's rates are Euler rates (eq. 1); FRD flips pitch and yaw like the angles.
+        x = self.fc.state
+        return x[9], -x[10], -x[11]
+
+    # --- builders -------------------------------------------------------------------------
+
+    def heartbeat(self):
+        fc = self.fc
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+        base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if fc.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        status = M.MAV_STATE_ACTIVE if fc.armed else M.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(
+            identity.VEHICLE_TYPE, identity.AUTOPILOT, base,
+            identity.COPTER_MODE_NUMBERS[fc.mode], status,
+        )  # fmt: skip
+
+    def sys_status(self):
+        health = SENSORS
+        if self.fc.armed:  # pre-arm checks are for arming; armed, the bit reads as passed too
+            health |= M.MAV_SYS_STATUS_PREARM_CHECK
+        load = 0  # filled in by the server from the loop statistics
+        return self.mav.sys_status_encode(
+            SENSORS, SENSORS, health, load, 12600, -1, -1, 0, 0, 0, 0, 0, 0
+        )
+
+    def system_time(self):
+        t_us = int(self.fc.t * 1e6)
+        return self.mav.system_time_encode(self.unix_start_us + t_us, self.time_boot_ms)
+
+    def gps_raw_int(self):
+        n, e, d, vn, ve, _ = self.ned()
+        lat, lon, alt = self.home.geodetic(n, e, d)
+        vel = math.hypot(vn, ve)
+        cog = int(math.degrees(math.atan2(ve, vn)) % 360 * 100) if vel > 0.2 else 65535
+        return self.mav.gps_raw_int_encode(
+            int(self.fc.t * 1e6), M.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
+            round(alt * 1000), 80, 120, round(vel * 100), cog, 16,
+        )  # fmt: skip
+
+    def attitude(self):
+        r, p, y = self.euler()
+        rr, pr, yr = self.rates()
+        return self.mav.attitude_encode(self.time_boot_ms, r, p, y, rr, pr, yr)
+
+    def attitude_quaternion(self):
+        q = frames.quaternion_from_euler(*self.euler())
+        rr, pr, yr = self.rates()
+        return self.mav.attitude_quaternion_encode(self.time_boot_ms, *q, rr, pr, yr)
+
+    def local_position_ned(self):
+        return self.mav.local_position_ned_encode(self.time_boot_ms, *self.ned())
+
+    def global_position_int(self):
+        n, e, d, vn, ve, vd = self.ned()
+        lat, lon, alt = self.home.geodetic(n, e, d)
+        hdg = round(math.degrees(self.euler()[2]) % 360 * 100) % 36000
+        return self.mav.global_position_int_encode(
+            self.time_boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+            round(-d * 1000), round(vn * 100), round(ve * 100), round(vd * 100), hdg,
+        )  # fmt: skip
+
+    def servo_output_raw(self):
+        # Rotor speed as PWM, 1000 us stopped to 2000 us at omega_max, rotors 1-4 in order.
+        w_max = self.fc.sim.plant.airframe.omega_max
+        pwm = [round(1000 + 1000 * w / w_max) for w in self.fc.sim.plant.omega]
+        return self.mav.servo_output_raw_encode(
+            int(self.fc.t * 1e6) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0
+        )
+
+    def vfr_hud(self):
+        n, e, d, vn, ve, vd = self.ned()
+        _, _, alt = self.home.geodetic(n, e, d)
+        heading = round(math.degrees(self.euler()[2])) % 360
+        plant = self.fc.sim.plant
+        thrust = plant.airframe.k_f * sum(w * w for w in plant.omega)
+        throttle = min(100, max(0, round(100 * thrust / plant.airframe.max_thrust)))
+        speed = math.hypot(vn, ve)
+        return self.mav.vfr_hud_encode(speed, speed, heading, throttle, alt, -vd)
+
+    def attitude_target(self):
+        tg = self.fc.sim.cascade.target
+        r, p, y = frames.euler_ned_from_paper(tg.phi_r, tg.theta_r, tg.psi_r)
+        q = frames.quaternion_from_euler(r, p, y)
+        af = self.fc.sim.plant.airframe
+        thrust = min(max(tg.u_z / af.max_thrust, 0.0), 1.0)
+        return self.mav.attitude_target_encode(
+            self.time_boot_ms, 0b00000111, q, 0.0, 0.0, 0.0, thrust
+        )
+
+    def position_target_local_ned(self):
+        """The shaped reference the position loop tracks, and the commanded yaw."""
+        sx, sy, sz = self.fc.sim.cascade.shapers
+        n, e, d = frames.ned_from_nwu(sx.r, sy.r, sz.r)
+        vn, ve, vd = frames.ned_from_nwu(sx.v, sy.v, sz.v)
+        yaw = frames.wrap_pi(-self.fc.sim.reference.psi)
+        mask = 0b110111000000  # accelerations, force and yaw rate not set
+        return self.mav.position_target_local_ned_encode(
+            self.time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, n, e, d, vn, ve, vd,
+            0.0, 0.0, 0.0, yaw, 0.0,
+        )  # fmt: skip
+
+    def home_position(self):
+        h = self.home
+        return self.mav.home_position_encode(
+            round(h.lat * 1e7), round(h.lon * 1e7), round(h.alt * 1000),
+            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            int(self.fc.t * 1e6),
+        )  # fmt: skip
+
+    def extended_sys_state(self):
+        return self.mav.extended_sys_state_encode(
+            M.MAV_VTOL_STATE_UNDEFINED, LANDED_STATES[self.fc.landed_state]
+        )
+
+    def autopilot_version(self):
+        return self.mav.autopilot_version_encode(
+            identity.CAPABILITIES, identity.flight_sw_version(), 0, 0, 0,
+            [0] * 8, [0] * 8, [0] * 8, 0, 0, 0,
+        )  # fmt: skip

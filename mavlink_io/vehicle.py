@@ -1,0 +1,243 @@
+"""The MAVLink vehicle: one autopilot component serving a flight controller over links.
+
+Contract: the server calls ``tick()`` once per physics step and ``handle(link, addr, msg)`` for
+every message received. Everything the vehicle says goes out through ``send`` (one link) or
+``broadcast`` (all links). Links only need ``mav`` (an encoder), ``send(bytes)`` and
+``addresses()``, so the protocol logic is tested through in-memory links without sockets
+(``tests/test_mavlink_protocol.py``).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from autopilot.flight import FlightController
+from mavlink_io import commands, identity, setpoints
+from mavlink_io.frames import Home
+from mavlink_io.params_proto import ParamServer, ParamStore
+from mavlink_io.telemetry import DEFAULT_RATES_HZ, MAX_RATE_HZ, STREAM_GROUPS, Telemetry
+
+M = mavlink
+SEVERITY = {
+    "critical": M.MAV_SEVERITY_CRITICAL,
+    "error": M.MAV_SEVERITY_ERROR,
+    "warning": M.MAV_SEVERITY_WARNING,
+    "notice": M.MAV_SEVERITY_NOTICE,
+    "info": M.MAV_SEVERITY_INFO,
+}
+FTP_OPEN_REQUESTS = {3, 4, 5, 6, 9, 11, 12, 13, 15}  # list, open, read, create, burst, ...
+FTP_ACK, FTP_NAK = 128, 129
+FTP_ERR_FILE_NOT_FOUND = 10
+STATUSTEXT_REPEAT_S = 1.0  # the same refusal text at most once a second (20 Hz setpoints)
+
+
+class MavlinkVehicle:
+    def __init__(
+        self,
+        fc: FlightController,
+        system_id: int = 1,
+        home: Home | None = None,
+        store: ParamStore | None = None,
+        recorder: Callable[[bytes], None] | None = None,
+    ) -> None:
+        if not 1 <= system_id <= 255:
+            raise ValueError(f"system id must be in 1..255, got {system_id}")
+        self.fc = fc
+        self.system_id = system_id
+        self.home = home or Home()
+        self.recorder = recorder  # gets every packed message, sent or received (tlog)
+        self._builder = M.MAVLink(None, srcSystem=system_id, srcComponent=identity.COMPONENT_ID)
+        self.telemetry = Telemetry(fc, self.home, self._builder)
+        self.params = ParamServer(fc.params, store)
+        self.links: list = []
+        self._rates: dict[int, dict[int, float]] = {}  # link index -> msg id -> interval s
+        self._due: dict[int, dict[int, float]] = {}  # link index -> msg id -> next sim time
+        self._next_due = 0.0
+        self.counters = {"rejected_setpoints": 0, "refused_commands": 0, "ignored_target": 0,
+                         "bad_frames": 0, "telemetry_errors": 0}  # fmt: skip
+        self.gcs_seen = False
+        self.command_cache: dict[tuple[int, int, int], tuple[tuple, int, float]] = {}
+        self._last_text: dict[str, float] = {}
+        self.load_percent = 0.0  # main-loop load, for SYS_STATUS
+
+    # --- links and sending ----------------------------------------------------------------
+
+    def add_link(self, link) -> None:
+        i = len(self.links)
+        self.links.append(link)
+        self._rates[i] = {mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in
+                          DEFAULT_RATES_HZ.items()}  # fmt: skip
+        self._due[i] = {mid: self.fc.t for mid in DEFAULT_RATES_HZ}
+        self._next_due = self.fc.t
+
+    def send(self, link, msg) -> None:
+        data = msg.pack(link.mav)
+        link.send(data)
+        if self.recorder is not None:
+            self.recorder(data)
+
+    def broadcast(self, msg) -> None:
+        for link in self.links:
+            self.send(link, msg)
+
+    def statustext(self, text: str, severity: str = "info", link=None) -> None:
+        """Say ``text`` to the pilot; an identical text within a second is not repeated."""
+        now = self.fc.t
+        last = self._last_text.get(text)
+        if last is not None and now - last < STATUSTEXT_REPEAT_S:
+            return
+        self._last_text[text] = now
+        if len(self._last_text) > 200:
+            self._last_text = {k: v for k, v in self._last_text.items() if now - v < 5}
+        msg = self._builder.statustext_encode(SEVERITY[severity], text[:50].encode("ascii",
+                                              "replace"))  # fmt: skip
+        if link is None:
+            self.broadcast(msg)
+        else:
+            self.send(link, msg)
+
+    # --- the loop -------------------------------------------------------------------------
+
+    def tick(self) -> None:
+        self.fc.step()
+        if self.fc.events:
+            while self.fc.events:
+                e = self.fc.events.popleft()
+                self.statustext(e.text, e.severity)
+        if self.fc.t >= self._next_due:
+            self._stream()
+
+    def _stream(self) -> None:
+        t = self.fc.t
+        next_due = math.inf
+        builders = self.telemetry.builders
+        for i, link in enumerate(self.links):
+            rates, due = self._rates[i], self._due[i]
+            for mid, interval in rates.items():
+                if interval <= 0:
+                    continue
+                when = due[mid]
+                if t + 1e-9 >= when:
+                    try:
+                        msg = builders[mid]()
+                        if mid == M.MAVLINK_MSG_ID_SYS_STATUS:
+                            msg.load = min(1000, round(self.load_percent * 10))
+                        self.send(link, msg)
+                    except (ValueError, OverflowError, struct.error) as exc:
+                        # A value out of a field's range must not stop the vehicle.
+                        self.counters["telemetry_errors"] += 1
+                        self.statustext(f"telemetry {mid} not sent: {exc}"[:50], "error")
+                    # Keep the schedule on its grid, but never fall more than a period behind.
+                    when = max(when + interval, t)
+                    due[mid] = when
+                next_due = min(next_due, when)
+        self._next_due = next_due
+
+    def link_index(self, link) -> int:
+        return self.links.index(link)
+
+    def set_interval(self, link, msg_id: int, interval_s: float) -> None:
+        """Stream ``msg_id`` on ``link`` every ``interval_s`` (0 stops it; clamped to 200 Hz)."""
+        i = self.link_index(link)
+        if interval_s > 0:
+            interval_s = max(interval_s, 1.0 / MAX_RATE_HZ)
+        self._rates[i][msg_id] = interval_s
+        self._due[i][msg_id] = self.fc.t
+        self._next_due = min(self._next_due, self.fc.t)
+
+    def interval(self, link, msg_id: int) -> float:
+        return self._rates[self.link_index(link)][msg_id]
+
+    # --- receiving ------------------------------------------------------------------------
+
+    def handle(self, link, addr, msg) -> None:
+        if self.recorder is not None:
+            try:
+                self.recorder(msg.get_msgbuf())
+            except Exception:
+                pass
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.counters["bad_frames"] += 1
+            return
+        if not self._for_me(msg):
+            self.counters["ignored_target"] += 1
+            return
+        handler = self._HANDLERS.get(mtype)
+        if handler is not None:
+            handler(self, link, msg)
+
+    def _for_me(self, msg) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.system_id) and tc in (0, identity.COMPONENT_ID)
+
+    def _on_heartbeat(self, link, msg) -> None:
+        if msg.type == M.MAV_TYPE_GCS:
+            self.gcs_seen = True
+            self.fc.gcs_heartbeat()
+
+    def _on_param_request_list(self, link, msg) -> None:
+        for m in self.params.all_messages(self._builder):
+            self.send(link, m)
+
+    def _on_param_request_read(self, link, msg) -> None:
+        reply, refusal = self.params.read(self._builder, msg)
+        if reply is not None:
+            self.send(link, reply)
+        if refusal:
+            self.statustext(refusal, "warning", link)
+
+    def _on_param_set(self, link, msg) -> None:
+        reply, refusal = self.params.set(self._builder, msg)
+        if reply is not None:
+            self.broadcast(reply)
+        if refusal:
+            self.statustext(refusal, "warning")
+
+    def _on_request_data_stream(self, link, msg) -> None:
+        ids = STREAM_GROUPS.get(msg.req_stream_id)
+        if ids is None:
+            return
+        rate = msg.req_message_rate
+        interval = 1.0 / rate if (msg.start_stop and rate > 0) else 0.0
+        for mid in ids:
+            self.set_interval(link, mid, interval)
+
+    def _on_ftp(self, link, msg) -> None:
+        """No MAVLink FTP: answer at once, so clients fall back to the parameter protocol."""
+        payload = bytes(msg.payload)
+        if len(payload) < 12 or msg.target_system not in (0, self.system_id):
+            return
+        seq = int.from_bytes(payload[0:2], "little")
+        session, opcode = payload[2], payload[3]
+        if opcode in (1, 2):  # TerminateSession, ResetSessions: nothing to end
+            reply_op, size, data = FTP_ACK, 0, b""
+        else:
+            reply_op, size, data = FTP_NAK, 1, bytes([FTP_ERR_FILE_NOT_FOUND])
+        out = bytearray(251)
+        out[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        out[2], out[3], out[4], out[5] = session, reply_op, size, opcode
+        out[12 : 12 + len(data)] = data
+        reply = self._builder.file_transfer_protocol_encode(0, msg.get_srcSystem(),
+                                                            msg.get_srcComponent(), out)  # fmt: skip
+        self.send(link, reply)
+
+    _HANDLERS = {
+        "HEARTBEAT": _on_heartbeat,
+        "PARAM_REQUEST_LIST": _on_param_request_list,
+        "PARAM_REQUEST_READ": _on_param_request_read,
+        "PARAM_SET": _on_param_set,
+        "REQUEST_DATA_STREAM": _on_request_data_stream,
+        "FILE_TRANSFER_PROTOCOL": _on_ftp,
+        "COMMAND_LONG": commands.on_command_long,
+        "COMMAND_INT": commands.on_command_int,
+        "SET_MODE": commands.on_set_mode,
+        "SET_POSITION_TARGET_LOCAL_NED": setpoints.on_local_ned,
+        "SET_POSITION_TARGET_GLOBAL_INT": setpoints.on_global_int,
+        "SET_ATTITUDE_TARGET": setpoints.on_attitude_target,
+    }

@@ -1,0 +1,152 @@
+"""``quad-sitl run``: start the MAVLink vehicle and fly it in real time.
+
+Parameters load in this order, each overriding the last: defaults, the saved parameter file
+(``--state-dir``, default the working directory), ``--params FILE``, ``--set``. The saved file
+then always holds the vehicle's values that differ from the defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+from pathlib import Path
+
+from autopilot.flight import FlightController
+from autopilot.params import ParameterSet, parse_assignments, read_param_file
+from mavlink_io import frames
+from mavlink_io.links import Endpoint, UdpLink, parse_endpoint
+from mavlink_io.params_proto import ParamStore
+from mavlink_io.server import Server
+from mavlink_io.tlog import TlogWriter
+from mavlink_io.vehicle import MavlinkVehicle
+
+GCS_PORT = 14550
+SDK_PORT = 14540
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--instance", type=int, default=0, metavar="N",
+                   help="vehicle N of several: system id 1+N, SDK link 14540+N (as PX4)")
+    p.add_argument("--sysid", type=int, metavar="ID", help="system id (default 1+instance)")
+    p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
+                   help="send to this address and answer whoever replies (repeatable); "
+                        "replaces the defaults 127.0.0.1:14550 and 127.0.0.1:14540+N")
+    p.add_argument("--listen", action="append", default=[], metavar="udp:HOST:PORT",
+                   help="also serve clients that connect to this address (repeatable)")
+    p.add_argument("--allow-remote", action="store_true",
+                   help="allow non-loopback addresses in --out and --listen")
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT",
+                   help="home position, degrees and metres AMSL (default ArduPilot's CMAC)")
+    p.add_argument("--state-dir", default=".", metavar="DIR",
+                   help="where the parameter file is kept (default: working directory)")
+    p.add_argument("--log", metavar="DIR", help="record the session as a .tlog in DIR")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument("--backend", choices=["python", "numba"], default="python")
+    # fmt: skip
+
+
+def build(args: argparse.Namespace):
+    """The vehicle, its server, and what to print; raises ValueError for user mistakes."""
+    from sitl.airframe import Airframe, load_airframe
+
+    if args.instance < 0 or args.instance > 200:
+        raise ValueError(f"--instance must be in 0..200, got {args.instance}")
+    sysid = args.sysid if args.sysid is not None else 1 + args.instance
+    if not 1 <= sysid <= 255:
+        raise ValueError(f"--sysid must be in 1..255, got {sysid}")
+    home = frames.parse_home(args.home) if args.home else frames.Home()
+    outs = [parse_endpoint(o, "out", args.allow_remote) for o in args.out] or [
+        Endpoint("out", "127.0.0.1", GCS_PORT),
+        Endpoint("out", "127.0.0.1", SDK_PORT + args.instance),
+    ]
+    listens = [parse_endpoint(x, "listen", args.allow_remote) for x in args.listen]
+
+    state_dir = Path(args.state_dir)
+    if not state_dir.is_dir():
+        raise ValueError(f"--state-dir {state_dir} is not a directory")
+    store = ParamStore(state_dir / f"quad-sitl-sys{sysid}.parm")
+    saved, warning = store.load()
+    params = ParameterSet(saved)
+    if args.params:
+        params.update(read_param_file(args.params))
+    params.update(parse_assignments(args.set))
+    airframe = load_airframe(args.airframe) if args.airframe else Airframe()
+    fc = FlightController(params, airframe, backend=args.backend)
+    if params.changed() != saved:
+        store.save(params.changed())
+
+    recorder = None
+    if args.log:
+        recorder = TlogWriter(Path(args.log), sysid, lambda: fc.t)
+    vehicle = MavlinkVehicle(fc, sysid, home, store, recorder)
+    try:
+        links = [UdpLink(e, sysid, 1) for e in outs + listens]
+    except OSError as exc:
+        raise ValueError(f"cannot open a link: {exc}") from None
+    server = Server(vehicle, links)
+    if warning:
+        vehicle.statustext(warning, "warning")
+    return server, vehicle, outs, listens, warning, recorder, store
+
+
+def connect_help(outs: list[Endpoint], listens: list[Endpoint], sysid: int) -> str:
+    lines = [f"quad-sitl: vehicle sysid {sysid} (ArduCopter identity, MAVLink 2) is running."]
+    for e in outs:
+        lines.append(f"  sending to {e}: connect with")
+        lines.append(f"    mavproxy.py --master=udpin:{e.host}:{e.port}")
+        lines.append(f"    python -c \"from pymavlink import mavutil; m = mavutil.mavlink_connection("
+                     f"'udpin:{e.host}:{e.port}'); print(m.wait_heartbeat())\"")
+    for e in listens:
+        lines.append(f"  listening on {e}: connect with")
+        lines.append(f"    mavproxy.py --master=udpout:{e.host}:{e.port}")
+        lines.append(f"    python -c \"from pymavlink import mavutil; m = mavutil.mavlink_connection("
+                     f"'udpout:{e.host}:{e.port}'); m.mav.ping_send(0, 0, 0, 0); "
+                     f"print(m.wait_heartbeat())\"")
+    return "\n".join(lines)  # fmt: skip
+
+
+def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
+    fc = vehicle.fc
+    x = fc.state
+    n, e, d = frames.ned_from_nwu(x[0], x[1], x[2])
+    r, p, y = frames.euler_ned_from_paper(x[3], x[4], x[5])
+    clients = sum(link.live_peers() for link in links)
+    return (
+        f"t={fc.t:8.1f}s {fc.mode.value:<6} {'ARMED' if fc.armed else 'disarmed':<8} "
+        f"N{n:+7.2f} E{e:+7.2f} D{d:+7.2f} m  roll{math.degrees(r):+6.1f} "
+        f"pitch{math.degrees(p):+6.1f} yaw{math.degrees(y):+7.1f} deg  clients {clients}  "
+        f"loop p99 {stats['late_p99_ms']:.2f} ms, {stats['overruns']} overruns, "
+        f"{stats['load_pct']:.0f}% cpu"
+    )
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    server, vehicle, outs, listens, warning, recorder, _ = build(args)
+    print(connect_help(outs, listens, vehicle.system_id), flush=True)
+    if warning:
+        print(f"quad-sitl: warning: {warning}", file=sys.stderr, flush=True)
+
+    def stop(signum, frame):
+        server.running = False
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+
+    def report(v: MavlinkVehicle, stats: dict) -> None:
+        if not args.quiet:
+            print(status_line(v, stats, server.links), flush=True)
+        if recorder is not None:
+            recorder.flush()
+
+    try:
+        server.run(args.duration, report)
+    finally:
+        for link in server.links:
+            link.close()
+        if recorder is not None:
+            recorder.close()
+            print(f"quad-sitl: log written to {recorder.path}", flush=True)
+    return 0

@@ -63,11 +63,18 @@ class Cascade:
         self._t_pos: float | None = None
         self.u = (0.0, 0.0, 0.0, 0.0)  # last virtual inputs (u_z, u_phi, u_theta, u_psi)
 
-    def reset(self, x: float, y: float, z: float) -> None:
-        """Start the shaped reference at a position [m], at rest (at arming, at a mode change)."""
-        for shaper, r in zip(self.shapers, (x, y, z), strict=True):
-            shaper.reset(r)
+    def reset(
+        self, x: float, y: float, z: float, vx: float = 0.0, vy: float = 0.0, vz: float = 0.0
+    ) -> None:
+        """Start the shaped reference at a position [m] and velocity [m/s] (mode changes)."""
+        for shaper, r, v in zip(self.shapers, (x, y, z), (vx, vy, vz), strict=True):
+            shaper.reset(r, v, self._shaper_limits)
         self._t_pos = None
+
+    def stop_here(self, x) -> tuple[float, float, float]:
+        """Brake the shaped reference from the vehicle's state; returns where it will stop."""
+        self.reset(x[0], x[1], x[2], x[6], x[7], x[8])
+        return tuple(s.stopping_point(self._shaper_limits) for s in self.shapers)
 
     @property
     def shaped_reference(self) -> tuple[float, float, float]:

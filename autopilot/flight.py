@@ -115,11 +115,13 @@ class FlightController:
         self.sim.cascade.reset(x[0], x[1], GROUND_REFERENCE)
 
     def _hold_here(self) -> None:
+        """Brake from the current velocity and hold where the vehicle stops (BRAKE, LOITER)."""
         x = self.state
         ref = self.sim.reference
-        ref.x, ref.y, ref.z, ref.psi = x[0], x[1], x[2], x[5]
+        ref.x, ref.y, ref.z = self.sim.cascade.stop_here(x)
+        ref.z = max(ref.z, 0.0)
+        ref.psi = x[5]
         ref.horizontal = True
-        self.sim.cascade.reset(x[0], x[1], x[2])
 
     # --- requests -------------------------------------------------------------------------
 
@@ -165,9 +167,9 @@ class FlightController:
         self._rtl_phase = ""
         self._takeoff_alt = None
         self._ground_since = None
-        if mode in (Mode.LOITER, Mode.BRAKE, Mode.GUIDED) and self.flying:
-            self._hold_here()
-        elif mode is Mode.LAND and self.flying:
+        if (mode in (Mode.LOITER, Mode.BRAKE, Mode.GUIDED) and self.flying) or (
+            mode is Mode.LAND and self.flying
+        ):
             self._hold_here()
         elif mode is Mode.RTL and self.flying:
             self._hold_here()
@@ -195,9 +197,7 @@ class FlightController:
         self._event("info", f"Takeoff to {altitude:g} m")
         return True, ""
 
-    def goto(
-        self, x: float, y: float, z: float, psi: float | None = None
-    ) -> tuple[bool, str]:
+    def goto(self, x: float, y: float, z: float, psi: float | None = None) -> tuple[bool, str]:
         """GUIDED position setpoint [m, NWU from home]; ``psi`` [rad] or None to keep yaw."""
         if self.mode is not Mode.GUIDED:
             return False, f"setpoint ignored: mode is {self.mode.value}, not GUIDED"
@@ -217,9 +217,7 @@ class FlightController:
             ref.psi = psi
         return True, ""
 
-    def attitude_step(
-        self, phi: float, theta: float, psi: float | None = None
-    ) -> tuple[bool, str]:
+    def attitude_step(self, phi: float, theta: float, psi: float | None = None) -> tuple[bool, str]:
         """GUIDED attitude reference [rad]: horizontal loop released, altitude held."""
         if self.mode is not Mode.GUIDED:
             return False, f"attitude target ignored: mode is {self.mode.value}, not GUIDED"
@@ -272,9 +270,13 @@ class FlightController:
             if x[2] >= ref.z - 0.3:
                 self._rtl_phase = "return"
                 ref.x, ref.y = 0.0, 0.0
-        elif self.mode is Mode.RTL and self._rtl_phase == "return":
-            if math.hypot(x[0], x[1]) < 0.3 and math.hypot(x[6], x[7]) < 0.2:
-                self._rtl_phase = "land"
+        elif (
+            self.mode is Mode.RTL
+            and self._rtl_phase == "return"
+            and math.hypot(x[0], x[1]) < 0.3
+            and math.hypot(x[6], x[7]) < 0.2
+        ):
+            self._rtl_phase = "land"
         if landing:
             ref.z = max(ref.z - p["LAND_SPEED"] * dt, GROUND_REFERENCE)
             if self.sim.plant.on_ground:
@@ -285,4 +287,3 @@ class FlightController:
                     self._disarm("Landed, disarming")
             else:
                 self._ground_since = None
-

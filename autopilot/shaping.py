@@ -38,9 +38,20 @@ class AxisShaper:
     def __init__(self, r: float = 0.0) -> None:
         self.reset(r)
 
-    def reset(self, r: float) -> None:
-        self.r, self.v, self.a = r, 0.0, 0.0
-        self._r_s, self._v_s = r, 0.0  # square-root stage
+    def reset(self, r: float, v: float = 0.0, lim: ShaperLimits | None = None) -> None:
+        """Start at position ``r`` [m] moving steadily at ``v`` [m/s].
+
+        Moving steadily, the smoothing filter trails its input by 2v/w_f; starting the
+        square-root stage that far ahead keeps the reference acceleration at zero, where
+        starting both together would ask for -2·w_f·v (-32 m/s² at 2 m/s) at once.
+        """
+        lag = 2.0 * v / (lim or ShaperLimits()).w_f
+        self.r, self.v, self.a = r, v, 0.0
+        self._r_s, self._v_s = r + lag, v  # square-root stage
+
+    def stopping_point(self, lim: ShaperLimits) -> float:
+        """Where the reference comes to rest if its target is put there now [m]."""
+        return self._r_s + self._v_s * abs(self._v_s) / (2.0 * lim.acc_max)
 
     def update(self, target: float, dt: float, lim: ShaperLimits) -> None:
         """Advance by ``dt`` seconds toward ``target``."""

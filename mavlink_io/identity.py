@@ -19,9 +19,22 @@ VEHICLE_TYPE = mavlink.MAV_TYPE_QUADROTOR
 COPTER_MODE_NUMBERS = {Mode.GUIDED: 4, Mode.LOITER: 5, Mode.RTL: 6, Mode.LAND: 9, Mode.BRAKE: 17}
 MODE_BY_NUMBER = {n: m for m, n in COPTER_MODE_NUMBERS.items()}
 # ArduCopter modes this vehicle does not have, named in refusals.
-OTHER_COPTER_MODES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 7: "CIRCLE",
-                      11: "DRIFT", 13: "SPORT", 14: "FLIP", 15: "AUTOTUNE", 16: "POSHOLD",
-                      18: "THROW", 19: "AVOID_ADSB", 20: "GUIDED_NOGPS", 21: "SMART_RTL"}
+OTHER_COPTER_MODES = {
+    0: "STABILIZE",
+    1: "ACRO",
+    2: "ALT_HOLD",
+    3: "AUTO",
+    7: "CIRCLE",
+    11: "DRIFT",
+    13: "SPORT",
+    14: "FLIP",
+    15: "AUTOTUNE",
+    16: "POSHOLD",
+    18: "THROW",
+    19: "AVOID_ADSB",
+    20: "GUIDED_NOGPS",
+    21: "SMART_RTL",
+}
 
 # Only what the vehicle really does.
 CAPABILITIES = (

@@ -52,6 +52,16 @@ def parse_endpoint(text: str, kind: str, allow_remote: bool = False) -> Endpoint
     return Endpoint(kind, str(addr), port)
 
 
+def end_datagram(parser: mavlink.MAVLink) -> None:
+    """Drop a partial frame left at the end of a datagram: UDP never splits frames, so those
+    bytes can only be garbage, and kept they would swallow the start of the next datagram."""
+    if parser.buf_len() > 0:
+        parser.buf = bytearray()
+        parser.buf_index = 0
+        parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+        parser.have_prefix_error = False
+
+
 @dataclass
 class Peer:
     parser: mavlink.MAVLink
@@ -121,6 +131,7 @@ class UdpLink:
             self.received += 1
             try:
                 msgs = peer.parser.parse_buffer(data) or []
+                end_datagram(peer.parser)
             except Exception:  # a hostile datagram must not take the vehicle down
                 peer.parser = mavlink.MAVLink(None)
                 peer.parser.robust_parsing = True

@@ -32,7 +32,9 @@ INDEX = {name: i for i, name in enumerate(NAMES)}
 
 
 def wire_type(name: str) -> int:
-    return mavlink.MAV_PARAM_TYPE_INT32 if SPECS[name].kind is int else mavlink.MAV_PARAM_TYPE_REAL32
+    return (
+        mavlink.MAV_PARAM_TYPE_INT32 if SPECS[name].kind is int else mavlink.MAV_PARAM_TYPE_REAL32
+    )
 
 
 def decode_id(param_id: str | bytes) -> str:
@@ -84,9 +86,12 @@ class ParamServer:
 
     def value_message(self, mav: mavlink.MAVLink, name: str):
         return mav.param_value_encode(
-            name.encode("ascii"), float(self.params[name]), wire_type(name), len(NAMES),
+            name.encode("ascii"),
+            float(self.params[name]),
+            wire_type(name),
+            len(NAMES),
             INDEX[name],
-        )  # fmt: skip
+        )
 
     def all_messages(self, mav: mavlink.MAVLink) -> list:
         return [self.value_message(mav, name) for name in NAMES]
@@ -112,8 +117,9 @@ class ParamServer:
         old = self.params[name]
         try:
             if not math.isfinite(value):
-                raise ParameterError(f"{name}: {value} is not finite; valid range "
-                                     f"{SPECS[name].range_text()}")  # fmt: skip
+                raise ParameterError(
+                    f"{name}: {value} is not finite; valid range {SPECS[name].range_text()}"
+                )
             self.params.set(name, value)
         except ParameterError as exc:
             self.refused += 1

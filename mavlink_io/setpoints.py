@@ -33,10 +33,9 @@ def _refuse(vehicle, text: str) -> None:
 
 def _unfollowable(msg, mask: int) -> str | None:
     """Why the non-position fields cannot be followed, or None."""
-    if not mask & VEL_IGNORE == VEL_IGNORE and any((msg.vx, msg.vy, msg.vz)):
+    if mask & VEL_IGNORE != VEL_IGNORE and any((msg.vx, msg.vy, msg.vz)):
         return "velocity"
-    if not mask & ACC_IGNORE == ACC_IGNORE and (mask & FORCE or any((msg.afx, msg.afy,
-                                                                       msg.afz))):  # fmt: skip
+    if mask & ACC_IGNORE != ACC_IGNORE and (mask & FORCE or any((msg.afx, msg.afy, msg.afz))):
         return "acceleration or force"
     if not mask & YAW_RATE_IGNORE and msg.yaw_rate:
         return "yaw rate"
@@ -64,7 +63,7 @@ def _yaw(msg, mask: int) -> float | None:
 
 def on_local_ned(vehicle, link, msg) -> None:
     mask = msg.type_mask
-    what = "SET_POSITION_TARGET_LOCAL_NED"
+    what = "Local setpoint"
     if msg.coordinate_frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED):
         _refuse(vehicle, f"{what} refused: frame {msg.coordinate_frame} not supported")
         return
@@ -85,12 +84,14 @@ def on_local_ned(vehicle, link, msg) -> None:
 
 def on_global_int(vehicle, link, msg) -> None:
     mask = msg.type_mask
-    what = "SET_POSITION_TARGET_GLOBAL_INT"
+    what = "Global setpoint"
     lat, lon, alt = msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt
     if msg.coordinate_frame in (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL):
         rel = alt - vehicle.home.alt
-    elif msg.coordinate_frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                                  M.MAV_FRAME_GLOBAL_RELATIVE_ALT):  # fmt: skip
+    elif msg.coordinate_frame in (
+        M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    ):
         rel = alt
     else:
         _refuse(vehicle, f"{what} refused: frame {msg.coordinate_frame} not supported")
@@ -109,7 +110,7 @@ def on_global_int(vehicle, link, msg) -> None:
 
 def on_attitude_target(vehicle, link, msg) -> None:
     """An attitude step: horizontal position loop released, altitude held (thrust not used)."""
-    what = "SET_ATTITUDE_TARGET"
+    what = "Attitude target"
     mask = msg.type_mask
     if mask & ATT_ATTITUDE_IGNORE:
         _refuse(vehicle, f"{what} refused: attitude ignored, only attitude is followed")

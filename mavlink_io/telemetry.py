@@ -57,19 +57,21 @@ MAX_RATE_HZ = 200.0  # a faster request is clamped to this
 # REQUEST_DATA_STREAM groups, as ArduPilot fills them.
 STREAM_GROUPS = {
     M.MAV_DATA_STREAM_RAW_SENSORS: [M.MAVLINK_MSG_ID_GPS_RAW_INT],
-    M.MAV_DATA_STREAM_EXTENDED_STATUS: [M.MAVLINK_MSG_ID_SYS_STATUS,
-                                        M.MAVLINK_MSG_ID_GPS_RAW_INT],
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: [M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT],
     M.MAV_DATA_STREAM_RC_CHANNELS: [M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW],
-    M.MAV_DATA_STREAM_POSITION: [M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                                 M.MAVLINK_MSG_ID_LOCAL_POSITION_NED],
-    M.MAV_DATA_STREAM_EXTRA1: [M.MAVLINK_MSG_ID_ATTITUDE,
-                               M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION],
+    M.MAV_DATA_STREAM_POSITION: [
+        M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    ],
+    M.MAV_DATA_STREAM_EXTRA1: [M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION],
     M.MAV_DATA_STREAM_EXTRA2: [M.MAVLINK_MSG_ID_VFR_HUD],
-    M.MAV_DATA_STREAM_EXTRA3: [M.MAVLINK_MSG_ID_SYSTEM_TIME,
-                               M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-                               M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
-                               M.MAVLINK_MSG_ID_ATTITUDE_TARGET],
-}  # fmt: skip
+    M.MAV_DATA_STREAM_EXTRA3: [
+        M.MAVLINK_MSG_ID_SYSTEM_TIME,
+        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+        M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+        M.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+    ],
+}
 STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = sorted({i for g in STREAM_GROUPS.values() for i in g})
 
 LANDED_STATES = {
@@ -137,9 +139,12 @@ class Telemetry:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
         status = M.MAV_STATE_ACTIVE if fc.armed else M.MAV_STATE_STANDBY
         return self.mav.heartbeat_encode(
-            identity.VEHICLE_TYPE, identity.AUTOPILOT, base,
-            identity.COPTER_MODE_NUMBERS[fc.mode], status,
-        )  # fmt: skip
+            identity.VEHICLE_TYPE,
+            identity.AUTOPILOT,
+            base,
+            identity.COPTER_MODE_NUMBERS[fc.mode],
+            status,
+        )
 
     def sys_status(self):
         health = SENSORS
@@ -160,9 +165,17 @@ class Telemetry:
         vel = math.hypot(vn, ve)
         cog = int(math.degrees(math.atan2(ve, vn)) % 360 * 100) if vel > 0.2 else 65535
         return self.mav.gps_raw_int_encode(
-            int(self.fc.t * 1e6), M.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
-            round(alt * 1000), 80, 120, round(vel * 100), cog, 16,
-        )  # fmt: skip
+            int(self.fc.t * 1e6),
+            M.GPS_FIX_TYPE_3D_FIX,
+            round(lat * 1e7),
+            round(lon * 1e7),
+            round(alt * 1000),
+            80,
+            120,
+            round(vel * 100),
+            cog,
+            16,
+        )
 
     def attitude(self):
         r, p, y = self.euler()
@@ -182,9 +195,16 @@ class Telemetry:
         lat, lon, alt = self.home.geodetic(n, e, d)
         hdg = round(math.degrees(self.euler()[2]) % 360 * 100) % 36000
         return self.mav.global_position_int_encode(
-            self.time_boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
-            round(-d * 1000), round(vn * 100), round(ve * 100), round(vd * 100), hdg,
-        )  # fmt: skip
+            self.time_boot_ms,
+            round(lat * 1e7),
+            round(lon * 1e7),
+            round(alt * 1000),
+            round(-d * 1000),
+            round(vn * 100),
+            round(ve * 100),
+            round(vd * 100),
+            hdg,
+        )
 
     def servo_output_raw(self):
         # Rotor speed as PWM, 1000 us stopped to 2000 us at omega_max, rotors 1-4 in order.
@@ -222,17 +242,37 @@ class Telemetry:
         yaw = frames.wrap_pi(-self.fc.sim.reference.psi)
         mask = 0b110111000000  # accelerations, force and yaw rate not set
         return self.mav.position_target_local_ned_encode(
-            self.time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, n, e, d, vn, ve, vd,
-            0.0, 0.0, 0.0, yaw, 0.0,
-        )  # fmt: skip
+            self.time_boot_ms,
+            M.MAV_FRAME_LOCAL_NED,
+            mask,
+            n,
+            e,
+            d,
+            vn,
+            ve,
+            vd,
+            0.0,
+            0.0,
+            0.0,
+            yaw,
+            0.0,
+        )
 
     def home_position(self):
         h = self.home
         return self.mav.home_position_encode(
-            round(h.lat * 1e7), round(h.lon * 1e7), round(h.alt * 1000),
-            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            round(h.lat * 1e7),
+            round(h.lon * 1e7),
+            round(h.alt * 1000),
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
             int(self.fc.t * 1e6),
-        )  # fmt: skip
+        )
 
     def extended_sys_state(self):
         return self.mav.extended_sys_state_encode(
@@ -241,6 +281,15 @@ class Telemetry:
 
     def autopilot_version(self):
         return self.mav.autopilot_version_encode(
-            identity.CAPABILITIES, identity.flight_sw_version(), 0, 0, 0,
-            [0] * 8, [0] * 8, [0] * 8, 0, 0, 0,
-        )  # fmt: skip
+            identity.CAPABILITIES,
+            identity.flight_sw_version(),
+            0,
+            0,
+            0,
+            [0] * 8,
+            [0] * 8,
+            [0] * 8,
+            0,
+            0,
+            0,
+        )

@@ -9,9 +9,11 @@ every message received. Everything the vehicle says goes out through ``send`` (o
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 from collections.abc import Callable
+from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -32,6 +34,7 @@ SEVERITY = {
 FTP_OPEN_REQUESTS = {3, 4, 5, 6, 9, 11, 12, 13, 15}  # list, open, read, create, burst, ...
 FTP_ACK, FTP_NAK = 128, 129
 FTP_ERR_FILE_NOT_FOUND = 10
+STATUSTEXT_MAX = 200  # bytes; longer texts are cut
 STATUSTEXT_REPEAT_S = 1.0  # the same refusal text at most once a second (20 Hz setpoints)
 
 
@@ -57,11 +60,17 @@ class MavlinkVehicle:
         self._rates: dict[int, dict[int, float]] = {}  # link index -> msg id -> interval s
         self._due: dict[int, dict[int, float]] = {}  # link index -> msg id -> next sim time
         self._next_due = 0.0
-        self.counters = {"rejected_setpoints": 0, "refused_commands": 0, "ignored_target": 0,
-                         "bad_frames": 0, "telemetry_errors": 0}  # fmt: skip
+        self.counters = {
+            "rejected_setpoints": 0,
+            "refused_commands": 0,
+            "ignored_target": 0,
+            "bad_frames": 0,
+            "telemetry_errors": 0,
+        }
         self.gcs_seen = False
         self.command_cache: dict[tuple[int, int, int], tuple[tuple, int, float]] = {}
         self._last_text: dict[str, float] = {}
+        self._text_id = 0
         self.load_percent = 0.0  # main-loop load, for SYS_STATUS
 
     # --- links and sending ----------------------------------------------------------------
@@ -69,8 +78,9 @@ class MavlinkVehicle:
     def add_link(self, link) -> None:
         i = len(self.links)
         self.links.append(link)
-        self._rates[i] = {mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in
-                          DEFAULT_RATES_HZ.items()}  # fmt: skip
+        self._rates[i] = {
+            mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in DEFAULT_RATES_HZ.items()
+        }
         self._due[i] = {mid: self.fc.t for mid in DEFAULT_RATES_HZ}
         self._next_due = self.fc.t
 
@@ -93,12 +103,20 @@ class MavlinkVehicle:
         self._last_text[text] = now
         if len(self._last_text) > 200:
             self._last_text = {k: v for k, v in self._last_text.items() if now - v < 5}
-        msg = self._builder.statustext_encode(SEVERITY[severity], text[:50].encode("ascii",
-                                              "replace"))  # fmt: skip
-        if link is None:
-            self.broadcast(msg)
-        else:
-            self.send(link, msg)
+        data = text.encode("ascii", "replace")[:STATUSTEXT_MAX]
+        if len(data) <= 50:
+            chunks, text_id = [data], 0
+        else:  # MAVLink 2: chunks share a non-zero id; a chunk under 50 bytes ends the text
+            self._text_id = self._text_id % 65535 + 1
+            chunks, text_id = [data[i : i + 50] for i in range(0, len(data), 50)], self._text_id
+            if len(chunks[-1]) == 50:
+                chunks.append(b"")
+        for seq, chunk in enumerate(chunks):
+            msg = self._builder.statustext_encode(SEVERITY[severity], chunk, text_id, seq)
+            if link is None:
+                self.broadcast(msg)
+            else:
+                self.send(link, msg)
 
     # --- the loop -------------------------------------------------------------------------
 
@@ -156,10 +174,8 @@ class MavlinkVehicle:
 
     def handle(self, link, addr, msg) -> None:
         if self.recorder is not None:
-            try:
+            with contextlib.suppress(Exception):
                 self.recorder(msg.get_msgbuf())
-            except Exception:
-                pass
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             self.counters["bad_frames"] += 1
@@ -223,11 +239,12 @@ class MavlinkVehicle:
         out[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
         out[2], out[3], out[4], out[5] = session, reply_op, size, opcode
         out[12 : 12 + len(data)] = data
-        reply = self._builder.file_transfer_protocol_encode(0, msg.get_srcSystem(),
-                                                            msg.get_srcComponent(), out)  # fmt: skip
+        reply = self._builder.file_transfer_protocol_encode(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), out
+        )
         self.send(link, reply)
 
-    _HANDLERS = {
+    _HANDLERS: ClassVar[dict] = {
         "HEARTBEAT": _on_heartbeat,
         "PARAM_REQUEST_LIST": _on_param_request_list,
         "PARAM_REQUEST_READ": _on_param_request_read,

@@ -133,6 +133,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return run_bench(args.duration, args.backend)
 
 
+def cmd_demo_lazy(args: argparse.Namespace) -> int:
+    from tools.demo import cmd_demo
+
+    return cmd_demo(args)
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from tools.tlog_plot import plot_tlog
+
+    print(f"wrote {plot_tlog(args.log, args.out)}")
+    return 0
+
+
 def cmd_params(args: argparse.Namespace) -> int:
     if args.defaults:
         sys.stdout.write(
@@ -175,6 +188,16 @@ def build_parser() -> argparse.ArgumentParser:
     add_arguments(p)
     _add_common(p)
     p.set_defaults(func=cmd_run, disturbance=None)
+
+    p = sub.add_parser("demo", help="start the vehicle and fly the paper's steps over MAVLink")
+    p.add_argument("--step-duration", type=float, default=8.0, metavar="S")
+    p.add_argument("--plot", default="demo_steps.png", metavar="FILE.png")
+    p.set_defaults(func=cmd_demo_lazy)
+
+    p = sub.add_parser("plot", help="reference against response from a .tlog")
+    p.add_argument("log", metavar="LOG.tlog")
+    p.add_argument("--out", metavar="FILE.png", help="default: LOG.png beside the log")
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("reproduce", help="run the paper's study: Figs. 3-6 and Table II")
     p.add_argument("--out", default="reproduce_out", metavar="DIR")

@@ -27,25 +27,50 @@ SDK_PORT = 14540
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--instance", type=int, default=0, metavar="N",
-                   help="vehicle N of several: system id 1+N, SDK link 14540+N (as PX4)")
+    p.add_argument(
+        "--instance",
+        type=int,
+        default=0,
+        metavar="N",
+        help="vehicle N of several: system id 1+N, SDK link 14540+N (as PX4)",
+    )
     p.add_argument("--sysid", type=int, metavar="ID", help="system id (default 1+instance)")
-    p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
-                   help="send to this address and answer whoever replies (repeatable); "
-                        "replaces the defaults 127.0.0.1:14550 and 127.0.0.1:14540+N")
-    p.add_argument("--listen", action="append", default=[], metavar="udp:HOST:PORT",
-                   help="also serve clients that connect to this address (repeatable)")
-    p.add_argument("--allow-remote", action="store_true",
-                   help="allow non-loopback addresses in --out and --listen")
-    p.add_argument("--home", default=None, metavar="LAT,LON,ALT",
-                   help="home position, degrees and metres AMSL (default ArduPilot's CMAC)")
-    p.add_argument("--state-dir", default=".", metavar="DIR",
-                   help="where the parameter file is kept (default: working directory)")
+    p.add_argument(
+        "--out",
+        action="append",
+        default=[],
+        metavar="udp:HOST:PORT",
+        help="send to this address and answer whoever replies (repeatable); "
+        "replaces the defaults 127.0.0.1:14550 and 127.0.0.1:14540+N",
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="udp:HOST:PORT",
+        help="also serve clients that connect to this address (repeatable)",
+    )
+    p.add_argument(
+        "--allow-remote",
+        action="store_true",
+        help="allow non-loopback addresses in --out and --listen",
+    )
+    p.add_argument(
+        "--home",
+        default=None,
+        metavar="LAT,LON,ALT",
+        help="home position, degrees and metres AMSL (default ArduPilot's CMAC)",
+    )
+    p.add_argument(
+        "--state-dir",
+        default=".",
+        metavar="DIR",
+        help="where the parameter file is kept (default: working directory)",
+    )
     p.add_argument("--log", metavar="DIR", help="record the session as a .tlog in DIR")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--backend", choices=["python", "numba"], default="python")
-    # fmt: skip
 
 
 def build(args: argparse.Namespace):
@@ -97,15 +122,19 @@ def connect_help(outs: list[Endpoint], listens: list[Endpoint], sysid: int) -> s
     for e in outs:
         lines.append(f"  sending to {e}: connect with")
         lines.append(f"    mavproxy.py --master=udpin:{e.host}:{e.port}")
-        lines.append(f"    python -c \"from pymavlink import mavutil; m = mavutil.mavlink_connection("
-                     f"'udpin:{e.host}:{e.port}'); print(m.wait_heartbeat())\"")
+        lines.append(
+            f'    python -c "from pymavlink import mavutil; m = mavutil.mavlink_connection('
+            f"'udpin:{e.host}:{e.port}'); print(m.wait_heartbeat())\""
+        )
     for e in listens:
         lines.append(f"  listening on {e}: connect with")
         lines.append(f"    mavproxy.py --master=udpout:{e.host}:{e.port}")
-        lines.append(f"    python -c \"from pymavlink import mavutil; m = mavutil.mavlink_connection("
-                     f"'udpout:{e.host}:{e.port}'); m.mav.ping_send(0, 0, 0, 0); "
-                     f"print(m.wait_heartbeat())\"")
-    return "\n".join(lines)  # fmt: skip
+        lines.append(
+            f'    python -c "from pymavlink import mavutil; m = mavutil.mavlink_connection('
+            f"'udpout:{e.host}:{e.port}'); m.mav.ping_send(0, 0, 0, 0); "
+            f'print(m.wait_heartbeat())"'
+        )
+    return "\n".join(lines)
 
 
 def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:

@@ -27,6 +27,7 @@ async def first(gen, predicate, timeout):
         async for item in gen:
             if predicate(item):
                 return item
+
     return await asyncio.wait_for(run(), timeout)
 
 
@@ -37,11 +38,22 @@ async def main(port: int) -> None:
         system = await sdk.first_autopilot(timeout_s=10.0)
         report("connected", ok=system is not None)
         tel, act, par = TelemetryAsync(system), ActionAsync(system), ParamAsync(system)
-        h = await first(tel.subscribe_health(),
-                        lambda h: h.is_global_position_ok and h.is_home_position_ok
-                        and h.is_armable and h.is_local_position_ok, 20)
-        report("healthy", gyro=h.is_gyrometer_calibration_ok, accel=h.is_accelerometer_calibration_ok,
-               mag=h.is_magnetometer_calibration_ok)
+        h = await first(
+            tel.subscribe_health(),
+            lambda h: (
+                h.is_global_position_ok
+                and h.is_home_position_ok
+                and h.is_armable
+                and h.is_local_position_ok
+            ),
+            20,
+        )
+        report(
+            "healthy",
+            gyro=h.is_gyrometer_calibration_ok,
+            accel=h.is_accelerometer_calibration_ok,
+            mag=h.is_magnetometer_calibration_ok,
+        )
         before = await par.get_param_float("POS_X_KP")
         await par.set_param_float("POS_X_KP", 14.25)
         after = await par.get_param_float("POS_X_KP")
@@ -57,11 +69,17 @@ async def main(port: int) -> None:
         report("took_off", rel_alt=pos.relative_altitude_m, mode=str(mode), in_air=in_air)
         target_lat = pos.latitude_deg + 3.0 / 111319.49  # 3 m north
         await act.goto_location(target_lat, pos.longitude_deg, pos.absolute_altitude_m, 90.0)
-        pv = await first(tel.subscribe_position_velocity_ned(),
-                         lambda pv: pv.position.north_m > 2.9, 30)
+        pv = await first(
+            tel.subscribe_position_velocity_ned(), lambda pv: pv.position.north_m > 2.9, 30
+        )
         heading = await first(tel.subscribe_heading(), lambda h: abs(h.heading_deg - 90) < 3, 20)
-        report("moved", north=pv.position.north_m, east=pv.position.east_m,
-               down=pv.position.down_m, heading=heading.heading_deg)
+        report(
+            "moved",
+            north=pv.position.north_m,
+            east=pv.position.east_m,
+            down=pv.position.down_m,
+            heading=heading.heading_deg,
+        )
         await act.land()
         await first(tel.subscribe_armed(), lambda a: not a, 40)
         report("landed")

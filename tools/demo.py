@@ -1,0 +1,228 @@
+"""``quad-sitl demo``: the vehicle, a pymavlink ground station, and the paper's steps.
+
+Starts ``quad-sitl run`` as a child process on a free port, connects pymavlink to it, takes off
+and flies unit steps in x (north), y (east), z (up) and yaw, each from a settled hover. The
+metrics of each step are computed from the telemetry the ground station received and printed
+beside those of the offline ``quad-sitl step`` for the same step, then the vehicle lands.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.experiment import fly_step
+from autopilot.metrics import StepMetrics, step_metrics
+
+HOVER_ALT = 5.0  # m
+STREAM_HZ = 50.0
+
+
+@dataclass
+class GroundStep:
+    axis: str
+    t: np.ndarray
+    y: np.ndarray
+    ref: float
+    metrics: StepMetrics
+    offline: StepMetrics
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class GroundStation:
+    """A few pymavlink helpers; everything over the real UDP link."""
+
+    def __init__(self, port: int) -> None:
+        from pymavlink import mavutil
+
+        self.mavutil = mavutil
+        self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+        if self.m.wait_heartbeat(timeout=10) is None:
+            raise RuntimeError("no heartbeat from the vehicle within 10 s")
+
+    def command(self, cmd: int, *params: float, timeout: float = 3.0) -> int:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.m.mav.command_long_send(self.m.target_system, 1, cmd, 0, *p)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            ack = self.m.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+            if ack is not None and ack.command == cmd:
+                return ack.result
+        raise RuntimeError(f"no COMMAND_ACK for command {cmd}")
+
+    def stream(self, msg_id: int, hz: float) -> None:
+        self.command(511, msg_id, 1e6 / hz)
+
+    def setpoint(self, north: float, east: float, down: float, yaw: float) -> None:
+        mask = 0b100111111000  # position and yaw, as MAVSDK's offboard position (2552)
+        self.m.mav.set_position_target_local_ned_send(
+            0, self.m.target_system, 1, 1, mask, north, east, down, 0, 0, 0, 0, 0, 0, yaw, 0
+        )
+
+    def drain(self) -> float:
+        """Read everything queued; the vehicle time [s] of the newest position sample."""
+        newest = 0.0
+        while True:
+            msg = self.m.recv_match(blocking=False)
+            if msg is None:
+                return newest
+            if msg.get_type() == "LOCAL_POSITION_NED":
+                newest = msg.time_boot_ms / 1000.0
+
+    def record(self, seconds: float) -> dict[str, list]:
+        """Position and attitude samples for ``seconds`` of wall time."""
+        out = {"t": [], "pos": [], "yaw_t": [], "yaw": []}
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            msg = self.m.recv_match(
+                type=["LOCAL_POSITION_NED", "ATTITUDE"], blocking=True, timeout=0.2
+            )
+            if msg is None:
+                continue
+            if msg.get_type() == "LOCAL_POSITION_NED":
+                out["t"].append(msg.time_boot_ms / 1000.0)
+                out["pos"].append((msg.x, msg.y, msg.z))
+            else:
+                out["yaw_t"].append(msg.time_boot_ms / 1000.0)
+                out["yaw"].append(msg.yaw)
+        return out
+
+    def wait(self, predicate, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            msg = self.m.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.5)
+            if msg is not None and predicate(msg):
+                return
+        raise RuntimeError(f"timed out waiting for {what}")
+
+
+def fly_demo(port: int, step_s: float, log=print) -> list[GroundStep]:
+    gs = GroundStation(port)
+    M = gs.mavutil.mavlink
+    gs.stream(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, STREAM_HZ)
+    gs.stream(M.MAVLINK_MSG_ID_ATTITUDE, STREAM_HZ)
+    log("demo: GUIDED, arm, takeoff to 5 m")
+    for cmd, params in ((176, (1, 4)), (400, (1,)), (22, (0, 0, 0, 0, 0, 0, HOVER_ALT))):
+        result = gs.command(cmd, *params)
+        if result != M.MAV_RESULT_ACCEPTED:
+            raise RuntimeError(f"command {cmd} refused with result {result}")
+    gs.wait(lambda m: m.z < -(HOVER_ALT - 0.02) and abs(m.vz) < 0.02, 30, "the takeoff")
+    time.sleep(1.0)
+    target = [0.0, 0.0, -HOVER_ALT, 0.0]  # north, east, down, yaw
+    steps = []
+    for axis, index, delta in (("x", 0, 1.0), ("y", 1, 1.0), ("z", 2, -1.0), ("yaw", 3, 1.0)):
+        start = list(target)
+        target[index] += delta
+        log(f"demo: step {axis} by {abs(delta):g} {'rad' if axis == 'yaw' else 'm'}")
+        # The step time is the newest sample before the setpoint leaves: the vehicle applies
+        # it at its next tick, so the ground side knows it to one telemetry period.
+        t_step = gs.drain()
+        gs.setpoint(*target)
+        rec = gs.record(step_s)
+        if axis == "yaw":
+            t, y = np.array(rec["yaw_t"]), np.array(rec["yaw"])
+        else:
+            t, y = np.array(rec["t"]), np.array([p[index] for p in rec["pos"]])
+        keep = t >= t_step
+        t, y = t[keep] - t_step, y[keep]
+        y0 = start[index]
+        metrics = step_metrics(t, y, delta, y0=y0)
+        offline = fly_step(axis, 1.0, step_s).metrics
+        steps.append(GroundStep(axis, t, y - y0, delta, metrics, offline))
+    log("demo: land")
+    gs.command(21)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        hb = gs.m.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+        if (
+            hb is not None
+            and hb.get_srcSystem() == gs.m.target_system
+            and not (hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        ):
+            break
+    log("demo: landed and disarmed")
+    return steps
+
+
+def format_table(steps: list[GroundStep]) -> str:
+    head = (
+        f"{'step':<5} {'error %':>8} {'settle s':>9} {'overshoot %':>12} {'rise s':>7}"
+        f"   | offline: {'error %':>8} {'settle s':>9} {'overshoot %':>12} {'rise s':>7}"
+    )
+    lines = [head, "-" * len(head)]
+
+    def cols(m: StepMetrics) -> str:
+        settle = "never" if math.isnan(m.settling_time_s) else f"{m.settling_time_s:.2f}"
+        return f"{m.percent_error:8.3f} {settle:>9} {m.overshoot_pct:12.2f} {m.rise_time_s:7.2f}"
+
+    for s in steps:
+        lines.append(f"{s.axis:<5} {cols(s.metrics)}   |          {cols(s.offline)}")
+    return "\n".join(lines)
+
+
+def plot_demo(steps: list[GroundStep], path: str) -> None:
+    from tools.plotting import _pyplot
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(steps), 1, figsize=(7, 2.3 * len(steps)))
+    for ax, s in zip(axes, steps, strict=True):
+        off = fly_step(s.axis, 1.0, float(s.t[-1]) if len(s.t) else 8.0)
+        sign = 1.0 if s.ref > 0 else -1.0
+        ax.plot(s.t, sign * s.y, lw=1.5, label="over MAVLink (ground side)")
+        ax.plot(off.trajectory.t, off.response, "--", lw=1, label="offline quad-sitl step")
+        ax.axhline(1.0, color="k", lw=0.8, ls=":")
+        ax.set_ylabel(f"{s.axis} [{'rad' if s.axis == 'yaw' else 'm'}]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="lower right")
+    axes[-1].set_xlabel("time since the step [s]")
+    fig.suptitle("quad-sitl demo: unit steps flown over MAVLink", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def cmd_demo(args) -> int:
+    port = free_udp_port()
+    with tempfile.TemporaryDirectory(prefix="quad-sitl-demo-") as state:
+        cmd = [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "run",
+            "--out",
+            f"udp:127.0.0.1:{port}",
+            "--state-dir",
+            state,
+            "--quiet",
+        ]
+        vehicle = subprocess.Popen(
+            cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        )
+        try:
+            print(f"demo: vehicle started (pid {vehicle.pid}), ground station on udp port {port}")
+            steps = fly_demo(port, args.step_duration)
+        finally:
+            vehicle.terminate()
+            try:
+                vehicle.wait(10)
+            except subprocess.TimeoutExpired:
+                vehicle.kill()
+    print()
+    print("unit steps, measured on the ground side from telemetry at 50 Hz:")
+    print(format_table(steps))
+    if args.plot:
+        plot_demo(steps, args.plot)
+        print(f"\nplot written to {args.plot}")
+    return 0

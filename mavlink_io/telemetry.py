@@ -147,7 +147,9 @@ class Telemetry:
         )
 
     def sys_status(self):
-        health = SENSORS
+        # GEOFENCE healthy means "no breach" (as ArduPilot reports it with no fence): without it
+        # MAVProxy announces "fence breach" for a vehicle that has no fence at all.
+        health = SENSORS | M.MAV_SYS_STATUS_GEOFENCE
         if self.fc.armed:  # pre-arm checks are for arming; armed, the bit reads as passed too
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
         load = 0  # filled in by the server from the loop statistics

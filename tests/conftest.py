@@ -1,0 +1,113 @@
+"""Fixtures that start real vehicle processes on free loopback ports and clean them up."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class VehicleProcess:
+    """``quad-sitl run`` as a child process, sending to ``port`` on loopback."""
+
+    def __init__(self, state_dir: Path, *extra: str, port: int | None = None) -> None:
+        self.port = port or free_udp_port()
+        self.state_dir = state_dir
+        self.args = [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "run",
+            "--out",
+            f"udp:127.0.0.1:{self.port}",
+            "--state-dir",
+            str(state_dir),
+            *extra,
+        ]
+        self.log = state_dir / f"vehicle-{self.port}.log"
+        self.start()
+
+    def start(self) -> None:
+        self._log = self.log.open("a")
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.proc = subprocess.Popen(
+            self.args, cwd=ROOT, stdout=self._log, stderr=subprocess.STDOUT, env=env
+        )
+        self.started = time.monotonic()
+
+    def stop(self, sig=signal.SIGTERM) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._log.close()
+        return self.proc.returncode
+
+    def output(self) -> str:
+        return self.log.read_text()
+
+
+@pytest.fixture
+def vehicle(tmp_path):
+    started = []
+
+    def start(*extra: str, port: int | None = None, state_dir: Path | None = None):
+        v = VehicleProcess(state_dir or tmp_path, *extra, port=port)
+        started.append(v)
+        return v
+
+    yield start
+    for v in started:
+        v.stop()
+
+
+def connect(port: int, timeout: float = 10.0):
+    """A pymavlink ground station listening on ``port``; waits for the first heartbeat."""
+    from pymavlink import mavutil
+
+    m = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{port}", source_system=255, dialect="ardupilotmega"
+    )
+    hb = m.wait_heartbeat(timeout=timeout)
+    assert hb is not None, "no heartbeat from the vehicle"
+    return m
+
+
+def command(m, cmd: int, *params: float, timeout: float = 3.0):
+    p = list(params) + [0.0] * (7 - len(params))
+    m.mav.command_long_send(m.target_system, 1, cmd, 0, *p)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ack = m.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+        if ack is not None and ack.command == cmd:
+            return ack.result
+    raise AssertionError(f"no COMMAND_ACK for {cmd}")
+
+
+def wait_for(m, kind: str, predicate, timeout: float):
+    deadline = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < deadline:
+        msg = m.recv_match(type=kind, blocking=True, timeout=0.2)
+        if msg is not None:
+            last = msg
+            if predicate(msg):
+                return msg
+    raise AssertionError(f"timed out waiting for {kind}; last: {last}")

@@ -1,0 +1,122 @@
+"""MAVProxy and MAVSDK, installed from PyPI, flying the vehicle as separate processes."""
+
+import json
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from autopilot.params import PARAMS, read_param_file
+
+pytestmark = pytest.mark.slow
+CLIENTS = Path(__file__).parent / "clients"
+
+
+class MavproxyConsole:
+    """MAVProxy driven through its command line on stdin, its output collected."""
+
+    def __init__(self, port: int, cwd: Path) -> None:
+        exe = Path(sys.executable).with_name("mavproxy.py")
+        self.proc = subprocess.Popen(
+            [sys.executable, str(exe), f"--master=udpin:127.0.0.1:{port}", "--nowait"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+            cwd=cwd,
+        )
+        self.lines: list[tuple[float, str]] = []
+        self.t0 = time.monotonic()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append((time.monotonic() - self.t0, line.rstrip()))
+
+    def send(self, command: str) -> None:
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+
+    def wait(self, pattern: str, timeout: float) -> tuple[float, str]:
+        deadline = time.monotonic() + timeout
+        rx = re.compile(pattern)
+        seen = 0
+        while time.monotonic() < deadline:
+            for t, line in self.lines[seen:]:
+                if rx.search(line):
+                    return t, line
+            seen = len(self.lines)
+            time.sleep(0.05)
+        raise AssertionError(f"MAVProxy never printed {pattern!r}; got:\n" +
+                             "\n".join(line for _, line in self.lines[-30:]))  # fmt: skip
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+
+
+def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
+    v = vehicle("--quiet")
+    mp = MavproxyConsole(v.port, tmp_path)
+    try:
+        t_detect, _ = mp.wait(r"Detected vehicle 1:1", 15)
+        t_params, line = mp.wait(r"Received \d+ parameters", 20)
+        assert int(re.search(r"Received (\d+)", line).group(1)) == len(PARAMS)
+        # FTP is NAKed at once, so the download does not wait for MAVProxy's FTP timeout.
+        assert t_params - t_detect < 8.0
+        mp.send("param set POS_Y_KP 9.25")
+        for _ in range(20):  # the echo may still be on its way: ask until MAVProxy has it
+            time.sleep(0.25)
+            mp.send("param show POS_Y_KP")
+            if any(re.search(r"POS_Y_KP\s+9\.25", line) for _, line in mp.lines):
+                break
+        mp.wait(r"POS_Y_KP\s+9\.25", 2)
+        assert read_param_file(tmp_path / "quad-sitl-sys1.parm")["POS_Y_KP"] == 9.25
+        mp.send("mode guided")
+        mp.wait(r"DO_SET_MODE: ACCEPTED|Mode GUIDED", 10)
+        mp.send("arm throttle")
+        mp.wait(r"COMPONENT_ARM_DISARM: ACCEPTED", 10)
+        time.sleep(1.5)  # MAVProxy refuses takeoff until a heartbeat shows the vehicle armed
+        mp.send("takeoff 3")
+        mp.wait(r"NAV_TAKEOFF: ACCEPTED", 10)
+        deadline = time.monotonic() + 20
+        z = 0.0
+        while time.monotonic() < deadline and z > -2.9:
+            mp.send("status LOCAL_POSITION_NED")
+            time.sleep(1.0)
+            zs = [float(m.group(1)) for _, line in mp.lines
+                  if (m := re.search(r"LOCAL_POSITION_NED.*\bz : ([-\d.e]+)", line))]  # fmt: skip
+            z = zs[-1] if zs else 0.0
+        assert z < -2.9, "MAVProxy did not see the vehicle climb to 3 m"
+        assert not any("fence breach" in line for _, line in mp.lines)
+    finally:
+        mp.close()
+
+
+def test_mavsdk_health_param_arm_takeoff_move_land(vehicle):
+    v = vehicle("--quiet", "--set", "LAND_SPEED=1.5")
+    r = subprocess.run([sys.executable, str(CLIENTS / "mavsdk_flight.py"), str(v.port)],
+                       capture_output=True, text=True, timeout=150)  # fmt: skip
+    steps = {}
+    for line in r.stdout.splitlines():
+        if line.startswith("{"):
+            d = json.loads(line)
+            steps[d["step"]] = d
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    assert steps["connected"]["ok"]
+    assert steps["healthy"]["gyro"] and steps["healthy"]["accel"] and steps["healthy"]["mag"]
+    assert steps["param"]["before"] == 13.0 and steps["param"]["after"] == 14.25
+    assert steps["took_off"]["rel_alt"] > 3.8 and steps["took_off"]["in_air"]
+    moved = steps["moved"]
+    assert moved["north"] > 2.9 and abs(moved["east"]) < 0.05 and abs(moved["heading"] - 90) < 3
+    assert "landed" in steps
+    assert read_param_file(v.state_dir / "quad-sitl-sys1.parm")["POS_X_KP"] == 14.25

@@ -1,0 +1,159 @@
+"""End to end over real UDP: the vehicle as a process, pymavlink as the ground station."""
+
+import math
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import ROOT, command, connect, free_udp_port, wait_for
+
+pytestmark = pytest.mark.slow
+
+
+def test_identity_telemetry_and_status_line(vehicle):
+    v = vehicle()
+    m = connect(v.port)
+    m.mav.heartbeat_send(6, 8, 0, 0, 0)  # a client counts once it has said something
+    hb = wait_for(m, "HEARTBEAT", lambda h: h.get_srcComponent() == 1, 3)
+    assert hb.autopilot == 3 and hb.type == 2 and m.flightmode == "LOITER"
+    assert m.WIRE_PROTOCOL_VERSION == "2.0" or hb.get_msgbuf()[0] == 0xFD
+    seen = set()
+    wait_for(m, None, lambda msg: seen.add(msg.get_type()) or len(seen) >= 14, 8)
+    wait_for(m, "SYS_STATUS", lambda s: True, 2)  # another second: the status line counts
+    assert {"ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYS_STATUS"} <= seen
+    out = v.output()
+    assert "mavproxy.py --master=udpin:127.0.0.1:" in out and "mavlink_connection(" in out
+    status = [line for line in out.splitlines() if line.startswith("t=")]
+    assert status and "LOITER" in status[-1] and "clients 1" in out
+
+
+def test_fly_takeoff_setpoint_land(vehicle):
+    v = vehicle("--quiet", "--set", "LAND_SPEED=1.5")
+    m = connect(v.port)
+    m.set_mode("GUIDED")
+    assert wait_for(m, "COMMAND_ACK", lambda a: a.command in (11, 176), 3).result == 0
+    assert command(m, 400, 1) == 0
+    assert command(m, 22, 0, 0, 0, 0, 0, 0, 3.0) == 0
+    wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z < -2.95, 15)
+    m.mav.set_position_target_local_ned_send(
+        0, m.target_system, 1, 1, 2552, 2.0, 1.0, -3.0, 0, 0, 0, 0, 0, 0, math.pi / 2, 0
+    )
+    p = wait_for(m, "LOCAL_POSITION_NED", lambda p: abs(p.x - 2) < 0.02 and abs(p.y - 1) < 0.02, 15)
+    assert p.z == pytest.approx(-3.0, abs=0.05)
+    att = wait_for(m, "ATTITUDE", lambda a: abs(a.yaw - math.pi / 2) < 0.02, 10)
+    assert att is not None
+    assert command(m, 21, 0, 0, 0, math.nan) == 0
+    wait_for(m, "HEARTBEAT", lambda h: h.get_srcSystem() == 1 and not h.base_mode & 128, 20)
+    wait_for(m, "EXTENDED_SYS_STATE", lambda s: s.landed_state == 1, 3)
+
+
+def test_parameters_persist_across_restart_and_load_from_file(vehicle, tmp_path):
+    v = vehicle("--quiet")
+    m = connect(v.port)
+    m.mav.param_set_send(m.target_system, 1, b"ATT_ROLL_KP", 9.5, 9)
+    pv = wait_for(m, "PARAM_VALUE", lambda p: p.param_id == "ATT_ROLL_KP", 3)
+    assert pv.param_value == 9.5
+    m.close()
+    v.stop()
+    assert "ATT_ROLL_KP" in (tmp_path / "quad-sitl-sys1.parm").read_text()
+    parm = tmp_path / "extra.parm"
+    parm.write_text("# MAVProxy format\nPOS_Z_KD 4.5\n")
+    v2 = vehicle("--quiet", "--params", str(parm), port=free_udp_port())
+    m2 = connect(v2.port)
+    for name, expected in ((b"ATT_ROLL_KP", 9.5), (b"POS_Z_KD", 4.5)):
+        m2.mav.param_request_read_send(m2.target_system, 1, name, -1)
+        pv = wait_for(m2, "PARAM_VALUE", lambda p, n=name: p.param_id == n.decode(), 3)
+        assert pv.param_value == expected
+
+
+def test_param_download_is_complete_by_index(vehicle):
+    from autopilot.params import PARAMS
+
+    v = vehicle("--quiet")
+    m = connect(v.port)
+    m.mav.param_request_list_send(m.target_system, 1)
+    got = {}
+    wait_for(m, "PARAM_VALUE", lambda p: got.setdefault(p.param_index, p) and
+             len(got) == len(PARAMS), 5)  # fmt: skip
+    assert sorted(got) == list(range(len(PARAMS)))
+
+
+def test_listen_link_serves_clients_that_connect(vehicle, tmp_path):
+    from pymavlink import mavutil
+
+    listen = free_udp_port()
+    v = vehicle("--quiet", "--listen", f"udp:127.0.0.1:{listen}")
+    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=255)
+    for _ in range(20):
+        m.mav.heartbeat_send(6, 8, 0, 0, 0)
+        if m.wait_heartbeat(timeout=0.5):
+            break
+    assert m.target_system == 1
+    assert command(m, 512, 242) == 0
+
+
+def test_two_instances_share_a_ground_station_port(vehicle, tmp_path):
+    from pymavlink import mavutil
+
+    gcs = free_udp_port()
+    a = vehicle("--quiet", "--instance", "0", port=gcs)
+    b = vehicle("--quiet", "--instance", "1", port=gcs, state_dir=tmp_path)
+    m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs}", source_system=255)
+    systems = set()
+    wait_for(m, "HEARTBEAT", lambda h: systems.add(h.get_srcSystem()) or len(systems) == 2, 10)
+    assert systems == {1, 2}
+    assert a.proc.poll() is None and b.proc.poll() is None
+
+
+def test_instance_defaults_are_printed(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--instance", "3",
+                        "--duration", "0.2", "--state-dir", str(tmp_path), "--quiet"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=30)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "sysid 4" in r.stdout and "udp:127.0.0.1:14550" in r.stdout
+    assert "udp:127.0.0.1:14543" in r.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--out", "udp:10.1.2.3:14550"], "not a loopback address"),
+    (["--out", "udp:127.0.0.1:notaport"], "is not a number"),
+    (["--sysid", "300"], "--sysid must be in 1..255"),
+    (["--set", "POS_X_KP=nan"], "POS_X_KP"),
+    (["--home", "91,0,0"], "out of range"),
+])  # fmt: skip
+def test_run_user_errors(tmp_path, args, message):
+    r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--state-dir", str(tmp_path),
+                        "--duration", "1", *args], cwd=ROOT, capture_output=True, text=True,
+                       timeout=30)  # fmt: skip
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_tlog_is_readable_by_mavlogdump_and_plots(vehicle, tmp_path):
+    logdir = tmp_path / "logs"
+    v = vehicle("--quiet", "--log", str(logdir))
+    m = connect(v.port)
+    command(m, 176, 1, 4)
+    command(m, 400, 1)
+    command(m, 22, 0, 0, 0, 0, 0, 0, 2.0)
+    wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z < -1.9, 10)
+    v.stop()
+    (log,) = logdir.glob("*.tlog")
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
+                           "COMMAND_LONG,LOCAL_POSITION_NED", str(log)],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    if dump.returncode != 0:  # older pymavlink: the script is installed, not a module
+        dump = subprocess.run([sys.executable.replace("python", "mavlogdump.py"), "--types",
+                               "COMMAND_LONG,LOCAL_POSITION_NED", str(log)],
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert "COMMAND_LONG" in dump.stdout and "LOCAL_POSITION_NED" in dump.stdout
+    png = tmp_path / "plot.png"
+    r = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "plot", str(log), "--out", str(png)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:4] == b"\x89PNG"

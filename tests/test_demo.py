@@ -33,7 +33,8 @@ def test_demo_flies_the_steps_and_matches_offline(tmp_path):
             rows[m.group(1)] = m.groups()[1:]
     assert set(rows) == {"x", "y", "z", "yaw"}
     for axis, (err, settle, over, rise, off_err, off_settle, off_over, off_rise) in rows.items():
-        assert float(err) < 2.0, axis
+        assert float(err) < 2.0 and float(off_err) < 2.0, axis
+        assert settle != "never" and abs(float(settle) - float(off_settle)) <= 0.1, axis
         assert abs(float(rise) - float(off_rise)) <= 0.06, axis  # within a few 50 Hz samples
         assert abs(float(over) - float(off_over)) <= 1.0, axis
     assert "landed and disarmed" in r.stdout

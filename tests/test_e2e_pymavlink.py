@@ -83,7 +83,7 @@ def test_listen_link_serves_clients_that_connect(vehicle, tmp_path):
     from pymavlink import mavutil
 
     listen = free_udp_port()
-    v = vehicle("--quiet", "--listen", f"udp:127.0.0.1:{listen}")
+    vehicle("--quiet", "--listen", f"udp:127.0.0.1:{listen}")
     m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{listen}", source_system=255)
     for _ in range(20):
         m.mav.heartbeat_send(6, 8, 0, 0, 0)

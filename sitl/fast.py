@@ -1,4 +1,4 @@
-"""Compiled plant step (optional ``[fast]`` extra): the same equations, run by numba.
+"""Compiled plant step: the same equations, run by numba (imported only for this backend).
 
 The accelerations are ``sitl.dynamics.nonlinear_accel`` and ``linear_accel`` compiled from their
 Python source, so there is one statement of the model. What is written again here is the four

@@ -97,6 +97,24 @@ def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
                   if (m := re.search(r"LOCAL_POSITION_NED.*\bz : ([-\d.e]+)", line))]  # fmt: skip
             z = zs[-1] if zs else 0.0
         assert z < -2.9, "MAVProxy did not see the vehicle climb to 3 m"
+        # MAVProxy's guided sends DO_REPOSITION (COMMAND_INT): 2 m north, 3 m above home
+        from mavlink_io.frames import Home
+
+        lat, lon, _ = Home().geodetic(2.0, 0.0, 0.0)
+        mp.send(f"guided {lat:.8f} {lon:.8f} 3")
+        mp.wait(r"DO_REPOSITION: ACCEPTED", 10)
+        deadline = time.monotonic() + 20
+        x = 0.0
+        while time.monotonic() < deadline and abs(x - 2.0) > 0.05:
+            mp.send("status LOCAL_POSITION_NED")
+            time.sleep(1.0)
+            xs = [
+                float(m.group(1))
+                for _, line in mp.lines
+                if (m := re.search(r"LOCAL_POSITION_NED.*\bx : ([-\d.e]+)", line))
+            ]
+            x = xs[-1] if xs else 0.0
+        assert abs(x - 2.0) <= 0.05, f"MAVProxy saw x = {x} after guided"
         assert not any("fence breach" in line for _, line in mp.lines)
     finally:
         mp.close()

@@ -45,7 +45,7 @@ def run_bench(duration: float, backend: str = "all") -> int:
         try:
             factor, setup = measure(b, duration)
         except ImportError:
-            print(f"  {b:<7} not installed (pip install 'quad-sitl[fast]')")
+            print(f"  {b:<7} not importable here (numba is a dependency: reinstall quad-sitl)")
             continue
         flag = "meets" if factor >= TARGET else "below"
         print(

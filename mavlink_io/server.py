@@ -107,7 +107,7 @@ class Server:
                 if vehicle.fc.t >= next_report:
                     next_report += 1.0
                     summary = stats.summary()
-                    vehicle.load_percent = summary["load_pct"]
+                    vehicle.telemetry.load_percent = summary["load_pct"]
                     if every_second is not None:
                         every_second(vehicle, summary)
                     stats.reset()

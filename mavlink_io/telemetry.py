@@ -90,6 +90,7 @@ class Telemetry:
         self.home = home
         self.mav = mav  # used only to build messages; each link packs them itself
         self.unix_start_us = int(time.time() * 1e6)  # SYSTEM_TIME = this + simulated time
+        self.load_percent = 0.0  # main-loop load, set by the server from its statistics
         self.builders: dict[int, Callable[[], object]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
@@ -152,7 +153,7 @@ class Telemetry:
         health = SENSORS | M.MAV_SYS_STATUS_GEOFENCE
         if self.fc.armed:  # pre-arm checks are for arming; armed, the bit reads as passed too
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
-        load = 0  # filled in by the server from the loop statistics
+        load = min(1000, round(self.load_percent * 10))  # in 0.1 % units
         return self.mav.sys_status_encode(
             SENSORS, SENSORS, health, load, 12600, -1, -1, 0, 0, 0, 0, 0, 0
         )

@@ -71,7 +71,6 @@ class MavlinkVehicle:
         self.command_cache: dict[tuple[int, int, int], tuple[tuple, int, float]] = {}
         self._last_text: dict[str, float] = {}
         self._text_id = 0
-        self.load_percent = 0.0  # main-loop load, for SYS_STATUS
 
     # --- links and sending ----------------------------------------------------------------
 
@@ -141,10 +140,7 @@ class MavlinkVehicle:
                 when = due[mid]
                 if t + 1e-9 >= when:
                     try:
-                        msg = builders[mid]()
-                        if mid == M.MAVLINK_MSG_ID_SYS_STATUS:
-                            msg.load = min(1000, round(self.load_percent * 10))
-                        self.send(link, msg)
+                        self.send(link, builders[mid]())
                     except (ValueError, OverflowError, struct.error) as exc:
                         # A value out of a field's range must not stop the vehicle.
                         self.counters["telemetry_errors"] += 1

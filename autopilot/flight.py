@@ -72,7 +72,6 @@ class FlightController:
         self.events: deque[Event] = deque(maxlen=100)
         self._rtl_phase = ""
         self._ground_since: float | None = None
-        self._gcs_last: float | None = None  # sim time of the last ground-station heartbeat
         self._failsafe = False
         self._takeoff_alt: float | None = None  # m, while climbing after a takeoff
         self._idle()
@@ -232,9 +231,23 @@ class FlightController:
             ref.psi = psi
         return True, ""
 
-    def gcs_heartbeat(self) -> None:
-        """A ground-station heartbeat arrived now (simulated time)."""
-        self._gcs_last = self.t
+    def gcs_lost(self) -> bool:
+        """The ground station is gone: land if flying. Returns whether the failsafe acted.
+
+        Deciding that it is gone belongs to the link side (``mavlink_io.vehicle``), which
+        knows both clocks; this only acts, once per loss.
+        """
+        if not (self.armed and self.flying) or self._failsafe:
+            return False
+        if self.mode in (Mode.LAND, Mode.RTL):
+            return False
+        self._failsafe = True
+        self._event("critical", "Failsafe: ground station lost, landing")
+        self.set_mode(Mode.LAND)
+        return True
+
+    def gcs_regained(self) -> None:
+        self._failsafe = False
 
     # --- the loop -------------------------------------------------------------------------
 
@@ -250,16 +263,6 @@ class FlightController:
         p = self.params
         x = self.state
         ref = self.sim.reference
-        if (
-            self._gcs_last is not None
-            and self.flying
-            and not self._failsafe
-            and self.t - self._gcs_last > p["FS_GCS_TIMEOUT"]
-            and self.mode not in (Mode.LAND, Mode.RTL)
-        ):
-            self._failsafe = True
-            self._event("critical", "Failsafe: ground station lost, landing")
-            self.set_mode(Mode.LAND)
         if not self.flying:
             return
         if self._takeoff_alt is not None and x[2] >= self._takeoff_alt - 0.5:

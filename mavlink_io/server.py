@@ -1,13 +1,22 @@
-"""The real-time loop: physics ticks on deadlines, socket input between them.
+"""The loop: physics ticks on deadlines of one simulated clock, socket input between them.
 
-Deadline-based pacing: tick k starts at ``wall0 + k·dt``, never at "previous tick + dt", so
-errors do not accumulate and the simulated clock stays on the wall clock. Between ticks the
-loop waits in ``select`` on every link, so input is handled within a tick of its arrival, and
-the receive work per iteration is bounded (``links.MAX_DATAGRAMS_PER_POLL`` per link).
+Pacing: tick k starts at ``wall0 + k·dt/speedup``, never at "previous tick + dt", so errors do
+not accumulate and at 1x the simulated clock stays on the wall clock. ``speedup = inf`` runs
+as fast as possible. Either way the simulation is lockstep: the same inputs at the same ticks
+give the same trajectory whatever the pacing (``tests/test_lockstep.py``). Everything a peer
+times (heartbeat period, failsafe timeout, telemetry rates) is simulated time.
+
+Between ticks the loop waits in ``select`` on every link, so input is handled within a tick of
+its arrival; receive work per poll is bounded (``links.MAX_DATAGRAMS_PER_POLL`` per link).
+Statistics are kept per wall second: tick period (mean, p99, max), lateness against the
+deadline, overruns (ticks that started more than one period late) and the speedup achieved.
+They are printed in the status line and sent as NAMED_VALUE_FLOAT (LOOP_MEAN, LOOP_P99,
+LOOP_MAX in ms, OVERRUNS, SPEEDUP).
 """
 
 from __future__ import annotations
 
+import math
 import select
 import time
 from collections.abc import Callable
@@ -15,47 +24,66 @@ from dataclasses import dataclass, field
 
 from mavlink_io.vehicle import MavlinkVehicle
 
-MAX_CATCH_UP_TICKS = 200  # ticks run back to back before input is polled again
+MAX_CATCH_UP_TICKS = 50  # ticks run back to back before input is polled again
 
 
 @dataclass
 class LoopStats:
-    """Tick start lateness against the deadline, in seconds, over the last report window."""
+    """One report window of tick timing, in wall seconds."""
 
-    late: list[float] = field(default_factory=list)
-    overruns: int = 0  # ticks that started more than one period late
+    periods: list[float] = field(default_factory=list)  # start-to-start intervals
+    late: list[float] = field(default_factory=list)  # start minus deadline
+    overruns: int = 0
     busy_s: float = 0.0
-    window_start: float = field(default_factory=time.monotonic)
+    sim0: float = 0.0
+    wall0: float = field(default_factory=time.monotonic)
 
-    def summary(self) -> dict[str, float]:
-        lat = sorted(self.late) or [0.0]
-        n = len(lat)
-        wall = max(time.monotonic() - self.window_start, 1e-9)
+    def summary(self, sim_now: float) -> dict[str, float]:
+        wall = max(time.monotonic() - self.wall0, 1e-9)
+        per = sorted(self.periods) or [0.0]
+        late = sorted(self.late) or [0.0]
+
+        def p99(v):
+            return v[min(len(v) - 1, int(0.99 * len(v)))]
+
         return {
-            "ticks": n,
-            "late_mean_ms": 1e3 * sum(lat) / n,
-            "late_p99_ms": 1e3 * lat[min(n - 1, int(0.99 * n))],
-            "late_max_ms": 1e3 * lat[-1],
+            "ticks": len(self.periods),
+            "period_mean_ms": 1e3 * sum(per) / len(per),
+            "period_p99_ms": 1e3 * p99(per),
+            "period_max_ms": 1e3 * per[-1],
+            "late_p99_ms": 1e3 * p99(late),
+            "late_max_ms": 1e3 * late[-1],
+            "within_1ms_pct": 100.0 * sum(1 for v in late if v <= 1e-3) / max(len(late), 1),
             "overruns": self.overruns,
             "load_pct": 100.0 * self.busy_s / wall,
+            "speedup": (sim_now - self.sim0) / wall,
         }
 
-    def reset(self) -> None:
+    def reset(self, sim_now: float) -> None:
+        self.periods.clear()
         self.late.clear()
         self.overruns = 0
         self.busy_s = 0.0
-        self.window_start = time.monotonic()
+        self.sim0 = sim_now
+        self.wall0 = time.monotonic()
 
 
 class Server:
     def __init__(self, vehicle: MavlinkVehicle, links: list, speedup: float = 1.0) -> None:
+        if not speedup > 0:
+            raise ValueError(f"speedup must be positive, got {speedup}")
         self.vehicle = vehicle
         self.links = links
         for link in links:
             vehicle.add_link(link)
         self.speedup = speedup
-        self.stats = LoopStats()
+        self.stats = LoopStats(sim0=vehicle.fc.t)
         self.running = True
+        self.scheduled: dict[int, list[Callable[[MavlinkVehicle], None]]] = {}
+
+    def at_tick(self, tick: int, action: Callable[[MavlinkVehicle], None]) -> None:
+        """Run ``action(vehicle)`` just before physics tick ``tick`` (scripted, lockstep input)."""
+        self.scheduled.setdefault(tick, []).append(action)
 
     def poll(self, timeout: float) -> None:
         """Wait up to ``timeout`` s for input and handle all of it."""
@@ -74,41 +102,53 @@ class Server:
     ) -> None:
         """Run until ``duration`` simulated seconds have passed or ``running`` is cleared."""
         vehicle = self.vehicle
-        dt = vehicle.fc.sim.plant.dt
-        period = dt / self.speedup
+        sim = vehicle.fc.sim
+        period = sim.plant.dt / self.speedup  # 0 at speedup inf
+        paced = math.isfinite(self.speedup)
         wall0 = time.monotonic()
-        tick0 = vehicle.fc.sim.tick
-        t_end = None if duration is None else vehicle.fc.t + duration
-        next_report = vehicle.fc.t + 1.0
+        tick0 = sim.tick
+        n_end = None if duration is None else round(duration / sim.plant.dt)
         stats = self.stats
-        while self.running and (t_end is None or vehicle.fc.t < t_end):
-            k = vehicle.fc.sim.tick - tick0
-            deadline = wall0 + k * period
-            now = time.monotonic()
-            if now < deadline:
-                self.poll(deadline - now)
+        stats.reset(vehicle.fc.t)
+        next_report = wall0 + 1.0
+        last_start = None
+        while self.running and (n_end is None or sim.tick - tick0 < n_end):
+            if paced:
+                deadline = wall0 + (sim.tick - tick0) * period
                 now = time.monotonic()
                 if now < deadline:
+                    self.poll(deadline - now)
                     continue
-            else:
-                self.poll(0)
+            self.poll(0)
             busy0 = time.monotonic()
             for _ in range(MAX_CATCH_UP_TICKS):
-                k = vehicle.fc.sim.tick - tick0
-                deadline = wall0 + k * period
-                start = time.monotonic()
-                if start < deadline:
+                k = sim.tick - tick0
+                if n_end is not None and k >= n_end:
                     break
-                late = start - deadline
-                stats.late.append(late)
-                if late > period:
-                    stats.overruns += 1
+                start = time.monotonic()
+                if paced:
+                    deadline = wall0 + k * period
+                    if start < deadline:
+                        break
+                    late = start - deadline
+                    stats.late.append(late)
+                    if late > period:
+                        stats.overruns += 1
+                if last_start is not None:
+                    stats.periods.append(start - last_start)
+                last_start = start
+                actions = self.scheduled.pop(sim.tick, None)
+                if actions:
+                    for action in actions:
+                        action(vehicle)
                 vehicle.tick()
-                if vehicle.fc.t >= next_report:
-                    next_report += 1.0
-                    summary = stats.summary()
-                    vehicle.telemetry.load_percent = summary["load_pct"]
-                    if every_second is not None:
-                        every_second(vehicle, summary)
-                    stats.reset()
-            stats.busy_s += time.monotonic() - busy0
+            now = time.monotonic()
+            stats.busy_s += now - busy0
+            if now >= next_report:
+                next_report = now + 1.0
+                summary = stats.summary(vehicle.fc.t)
+                vehicle.telemetry.load_percent = summary["load_pct"]
+                vehicle.loop_report(summary)
+                if every_second is not None:
+                    every_second(vehicle, summary)
+                stats.reset(vehicle.fc.t)

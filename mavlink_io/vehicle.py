@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import math
 import struct
+import time
 from collections.abc import Callable
 from typing import ClassVar
 
@@ -34,6 +35,10 @@ SEVERITY = {
 FTP_OPEN_REQUESTS = {3, 4, 5, 6, 9, 11, 12, 13, 15}  # list, open, read, create, burst, ...
 FTP_ACK, FTP_NAK = 128, 129
 FTP_ERR_FILE_NOT_FOUND = 10
+LOOP_VALUES = ((b"LOOP_MEAN", "period_mean_ms"), (b"LOOP_P99", "period_p99_ms"),
+               (b"LOOP_MAX", "period_max_ms"), (b"OVERRUNS", "overruns"), (b"SPEEDUP", "speedup"))
+GCS_CHECK_TICKS = 100  # failsafe check period, physics ticks
+WALL_CAP_HZ = 50.0  # no stream goes out on a link more often than this per wall second
 STATUSTEXT_MAX = 200  # bytes; longer texts are cut
 STATUSTEXT_REPEAT_S = 1.0  # the same refusal text at most once a second (20 Hz setpoints)
 
@@ -46,6 +51,7 @@ class MavlinkVehicle:
         home: Home | None = None,
         store: ParamStore | None = None,
         recorder: Callable[[bytes], None] | None = None,
+        wall_clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if not 1 <= system_id <= 255:
             raise ValueError(f"system id must be in 1..255, got {system_id}")
@@ -53,12 +59,14 @@ class MavlinkVehicle:
         self.system_id = system_id
         self.home = home or Home()
         self.recorder = recorder  # gets every packed message, sent or received (tlog)
+        self.wall_clock = wall_clock  # for the wall-second telemetry cap and the GCS failsafe
         self._builder = M.MAVLink(None, srcSystem=system_id, srcComponent=identity.COMPONENT_ID)
         self.telemetry = Telemetry(fc, self.home, self._builder)
         self.params = ParamServer(fc.params, store)
         self.links: list = []
         self._rates: dict[int, dict[int, float]] = {}  # link index -> msg id -> interval s
         self._due: dict[int, dict[int, float]] = {}  # link index -> msg id -> next sim time
+        self._wall_sent: dict[int, dict[int, float]] = {}  # link -> msg id -> wall time sent
         self._next_due = 0.0
         self.counters = {
             "rejected_setpoints": 0,
@@ -68,6 +76,7 @@ class MavlinkVehicle:
             "telemetry_errors": 0,
         }
         self.gcs_seen = False
+        self._gcs_last: tuple[float, float] | None = None  # (sim, wall) of the last GCS beat
         self.command_cache: dict[tuple[int, int, int], tuple[tuple, int, float]] = {}
         self._last_text: dict[str, float] = {}
         self._text_id = 0
@@ -81,6 +90,7 @@ class MavlinkVehicle:
             mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in DEFAULT_RATES_HZ.items()
         }
         self._due[i] = {mid: self.fc.t for mid in DEFAULT_RATES_HZ}
+        self._wall_sent[i] = {}
         self._next_due = self.fc.t
 
     def send(self, link, msg) -> None:
@@ -121,6 +131,8 @@ class MavlinkVehicle:
 
     def tick(self) -> None:
         self.fc.step()
+        if self.fc.sim.tick % GCS_CHECK_TICKS == 0:
+            self._check_gcs()
         if self.fc.events:
             while self.fc.events:
                 e = self.fc.events.popleft()
@@ -130,15 +142,25 @@ class MavlinkVehicle:
 
     def _stream(self) -> None:
         t = self.fc.t
+        wall = self.wall_clock()
         next_due = math.inf
         builders = self.telemetry.builders
         for i, link in enumerate(self.links):
-            rates, due = self._rates[i], self._due[i]
+            rates, due, sent = self._rates[i], self._due[i], self._wall_sent[i]
             for mid, interval in rates.items():
                 if interval <= 0:
                     continue
                 when = due[mid]
                 if t + 1e-9 >= when:
+                    # Rates are in simulated time. Faster than real time a stream is thinned to
+                    # max(WALL_CAP_HZ, its own rate) per wall second, so a ground station is
+                    # never flooded; the 0.8 leaves room for jitter at 1x.
+                    cap = 0.8 * min(interval, 1.0 / WALL_CAP_HZ)
+                    if wall - sent.get(mid, -math.inf) < cap:
+                        due[mid] = max(when + interval, t)
+                        next_due = min(next_due, due[mid])
+                        continue
+                    sent[mid] = wall
                     try:
                         self.send(link, builders[mid]())
                     except (ValueError, OverflowError, struct.error) as exc:
@@ -150,6 +172,12 @@ class MavlinkVehicle:
                     due[mid] = when
                 next_due = min(next_due, when)
         self._next_due = next_due
+
+    def loop_report(self, summary: dict[str, float]) -> None:
+        """The loop statistics of the last wall second, as NAMED_VALUE_FLOAT to every link."""
+        t_ms = self.telemetry.time_boot_ms
+        for name, key in LOOP_VALUES:
+            self.broadcast(self._builder.named_value_float_encode(t_ms, name, summary[key]))
 
     def link_index(self, link) -> int:
         return self.links.index(link)
@@ -191,7 +219,19 @@ class MavlinkVehicle:
     def _on_heartbeat(self, link, msg) -> None:
         if msg.type == M.MAV_TYPE_GCS:
             self.gcs_seen = True
-            self.fc.gcs_heartbeat()
+            self._gcs_last = (self.fc.t, self.wall_clock())
+            self.fc.gcs_regained()
+
+    def _check_gcs(self) -> None:
+        """GCS failsafe: lost after FS_GCS_TIMEOUT without a heartbeat in both simulated and
+        wall time. At 1x the two agree; faster than real time a ground station heartbeating
+        on the wall clock is not declared lost for being slower than the simulation."""
+        if self._gcs_last is None:
+            return
+        timeout = self.fc.params["FS_GCS_TIMEOUT"]
+        sim_last, wall_last = self._gcs_last
+        if self.fc.t - sim_last > timeout and self.wall_clock() - wall_last > timeout:
+            self.fc.gcs_lost()
 
     def _on_param_request_list(self, link, msg) -> None:
         for m in self.params.all_messages(self._builder):

@@ -157,3 +157,40 @@ def test_tlog_is_readable_by_mavlogdump_and_plots(vehicle, tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_speedup_keeps_peer_timers_sane(vehicle):
+    import time
+
+    v = vehicle("--quiet", "--speedup", "20", "--set", "FS_GCS_TIMEOUT=3")
+    m = connect(v.port)
+    m.mav.heartbeat_send(6, 8, 0, 0, 0)
+    t0_wall, t0_sim = time.monotonic(), wait_for(m, "ATTITUDE", lambda a: True, 2).time_boot_ms
+    command(m, 176, 1, 4)
+    command(m, 400, 1)
+    command(m, 22, 0, 0, 0, 0, 0, 0, 3.0)
+    n_att, speedups = 0, []
+    t_end = time.monotonic() + 4.0
+    next_hb = 0.0
+    while time.monotonic() < t_end:  # a ground station heartbeating at 1 Hz of wall time
+        if time.monotonic() >= next_hb:
+            m.mav.heartbeat_send(6, 8, 0, 0, 0)
+            next_hb = time.monotonic() + 1.0
+        msg = m.recv_match(type=["ATTITUDE", "NAMED_VALUE_FLOAT"], blocking=True, timeout=0.1)
+        if msg is None:
+            continue
+        if msg.get_type() == "ATTITUDE":
+            n_att += 1
+            last_sim = msg.time_boot_ms
+        elif msg.name == "SPEEDUP":
+            speedups.append(msg.value)
+    wall = time.monotonic() - t0_wall
+    assert (last_sim - t0_sim) / 1000 / wall == pytest.approx(20, rel=0.15)
+    assert speedups and speedups[-1] == pytest.approx(20, rel=0.1)
+    assert n_att / 4.0 < 65  # 10 Hz simulated would be 200 Hz of wall time: capped near 50 Hz
+    hb = wait_for(m, "HEARTBEAT", lambda h: h.get_srcSystem() == 1, 2)
+    assert hb.custom_mode == 4, "the 1 Hz wall-clock ground station tripped the failsafe"
+    # now the ground station goes quiet for longer than FS_GCS_TIMEOUT of wall time
+    time.sleep(3.5)
+    hb = wait_for(m, "HEARTBEAT", lambda h: h.get_srcSystem() == 1 and h.custom_mode == 9, 3)
+    assert hb.custom_mode == 9  # LAND

@@ -536,6 +536,15 @@ def test_gcs_heartbeat_loss_triggers_land():
     assert any("Failsafe" in t for t in h.texts(msgs))
 
 
+def test_failsafe_does_not_trip_when_only_the_simulation_is_fast():
+    # Wall clock frozen: the vehicle runs far faster than real time while the ground station
+    # heartbeats on the wall clock, so 10 simulated seconds of silence are no loss.
+    h = Harness({"FS_GCS_TIMEOUT": 2.0}, wall_clock=lambda: 0.0)
+    h.send(h.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+    h.take_off(5.0, settle=10.0)
+    assert h.fc.mode is Mode.GUIDED
+
+
 def test_no_failsafe_without_a_ground_station():
     h = Harness({"FS_GCS_TIMEOUT": 1.0})
     h.take_off(5.0)

@@ -69,6 +69,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--log", metavar="DIR", help="record the session as a .tlog in DIR")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
+    p.add_argument("--speedup", default="1", metavar="N|max",
+                   help="simulated seconds per wall second (default 1); 'max' runs as fast as "
+                        "possible. Timers a peer sees are simulated time at every speedup")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--backend", choices=["python", "numba"], default="python")
 
@@ -111,10 +114,22 @@ def build(args: argparse.Namespace):
         links = [UdpLink(e, sysid, 1) for e in outs + listens]
     except OSError as exc:
         raise ValueError(f"cannot open a link: {exc}") from None
-    server = Server(vehicle, links)
+    server = Server(vehicle, links, parse_speedup(args.speedup))
     if warning:
         vehicle.statustext(warning, "warning")
     return server, vehicle, outs, listens, warning, recorder, store
+
+
+def parse_speedup(text: str) -> float:
+    if text.strip().lower() == "max":
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"--speedup expects a number or 'max', got {text!r}") from None
+    if not (math.isfinite(value) and 0 < value <= 1e6):
+        raise ValueError(f"--speedup must be in (0, 1e6] or 'max', got {text!r}")
+    return value
 
 
 def connect_help(outs: list[Endpoint], listens: list[Endpoint], sysid: int) -> str:
@@ -147,8 +162,9 @@ def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
         f"t={fc.t:8.1f}s {fc.mode.value:<6} {'ARMED' if fc.armed else 'disarmed':<8} "
         f"N{n:+7.2f} E{e:+7.2f} D{d:+7.2f} m  roll{math.degrees(r):+6.1f} "
         f"pitch{math.degrees(p):+6.1f} yaw{math.degrees(y):+7.1f} deg  clients {clients}  "
-        f"loop p99 {stats['late_p99_ms']:.2f} ms, {stats['overruns']} overruns, "
-        f"{stats['load_pct']:.0f}% cpu"
+        f"tick {stats['period_mean_ms']:.3f}/{stats['period_p99_ms']:.2f}/"
+        f"{stats['period_max_ms']:.1f} ms mean/p99/max, {stats['overruns']} overruns, "
+        f"x{stats['speedup']:.1f}, {stats['load_pct']:.0f}% cpu"
     )
 
 

@@ -35,8 +35,13 @@ SEVERITY = {
 FTP_OPEN_REQUESTS = {3, 4, 5, 6, 9, 11, 12, 13, 15}  # list, open, read, create, burst, ...
 FTP_ACK, FTP_NAK = 128, 129
 FTP_ERR_FILE_NOT_FOUND = 10
-LOOP_VALUES = ((b"LOOP_MEAN", "period_mean_ms"), (b"LOOP_P99", "period_p99_ms"),
-               (b"LOOP_MAX", "period_max_ms"), (b"OVERRUNS", "overruns"), (b"SPEEDUP", "speedup"))
+LOOP_VALUES = (
+    (b"LOOP_MEAN", "period_mean_ms"),
+    (b"LOOP_P99", "period_p99_ms"),
+    (b"LOOP_MAX", "period_max_ms"),
+    (b"OVERRUNS", "overruns"),
+    (b"SPEEDUP", "speedup"),
+)
 GCS_CHECK_TICKS = 100  # failsafe check period, physics ticks
 WALL_CAP_HZ = 50.0  # no stream goes out on a link more often than this per wall second
 STATUSTEXT_MAX = 200  # bytes; longer texts are cut

@@ -95,8 +95,18 @@ class Disturbance:
         # random: sample k covers [t0 + k/rate, t0 + (k+1)/rate); the epsilon keeps a time that
         # lands exactly on a boundary (up to rounding) in the new interval.
         k = math.floor((t - cfg.t0) * cfg.rate_hz + 1e-9)
-        while k >= len(self._samples):
+        row = self._rows(k + 1)[k]
+        return tuple(float(p * r) for p, r in zip(self.peak, row, strict=True))
+
+    def table(self, n: int) -> np.ndarray:
+        """The first ``n`` random samples as q values, shape (n, 6): what ``value`` returns
+        in each 1/rate interval (for the compiled batch stepper)."""
+        return self._rows(n)[:n] * np.asarray(self.peak)
+
+    def _rows(self, n: int) -> np.ndarray:
+        """At least ``n`` raw samples in [-1, 1], drawn in blocks so the sequence does not
+        depend on how it was asked for."""
+        while n > len(self._samples):
             block = self._rng.uniform(-1.0, 1.0, size=(self._BLOCK, 6))
             self._samples = np.vstack([self._samples, block])
-        row = self._samples[k]
-        return tuple(float(p * r) for p, r in zip(self.peak, row, strict=True))
+        return self._samples

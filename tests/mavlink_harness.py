@@ -31,8 +31,9 @@ class MemoryLink:
 
 
 class Harness:
-    def __init__(self, params=None, store_path=None, system_id=1, client_sysid=255,
-                 wall_clock=None):
+    def __init__(
+        self, params=None, store_path=None, system_id=1, client_sysid=255, wall_clock=None
+    ):
         """``wall_clock`` defaults to simulated time: the harness runs at 1x by its own clock."""
         self.fc = FlightController(ParameterSet(params or {}))
         store = ParamStore(store_path) if store_path else None

@@ -111,7 +111,19 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
     assert "| retuned | z |" in r.stdout
 
 
-def test_bench_prints_a_realtime_factor():
-    r = run("bench", "--duration", "2", "--backend", "python")
-    assert r.returncode == 0
-    assert "x real time" in r.stdout
+@pytest.mark.slow
+def test_bench_prints_every_figure():
+    r = run("bench", "--duration", "2", "--backend", "python", "--realtime-seconds", "3")
+    assert r.returncode == 0, r.stderr
+    for marker in (
+        "1. headless",
+        "x real time",
+        "2. run --speedup max",
+        "--speedup 100",
+        "3. at 1x",
+        "4. first HEARTBEAT",
+        "5. PARAM_REQUEST_LIST",
+        "6. batch",
+        "kernel",
+    ):
+        assert marker in r.stdout, marker

@@ -1,27 +1,39 @@
-"""``quad-sitl bench``: simulated seconds per wall second of the headless loop.
+"""``quad-sitl bench``: the speed figures, measured here and now. A benchmark, not a test.
 
-A benchmark, not a test: it measures the nonlinear plant under the full cascade at default
-rates (physics 1 kHz, attitude 500 Hz, position 250 Hz) flying a 1 m step in x, y and z with
-yaw 0.5 rad, for each plant backend that is installed.
+1. headless: the nonlinear plant under the full cascade at default rates (physics 1 kHz,
+   attitude 500 Hz, position 250 Hz) flying a step in x, y, z and yaw, per plant backend;
+2. ``quad-sitl run --speedup max`` with default telemetry to one pymavlink client, and
+   ``--speedup 100`` held;
+3. at 1x: tick lateness against the deadline and CPU use;
+4. first HEARTBEAT after launch;
+5. PARAM_REQUEST_LIST complete, and PARAM_SET -> PARAM_VALUE round trip at 1x;
+6. the batch stepper: N = 10 000 vehicles, each with its own airframe scaling, disturbance
+   seed and gains, in one compiled call.
 """
 
 from __future__ import annotations
 
 import os
 import platform
+import random
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 from autopilot.experiment import hover_state
 from autopilot.simulation import Simulation
 
-TARGET = 100.0  # x real time, foundation issue
+TARGET_HEADLESS = 1000.0  # x real time (time issue; the foundation issue asked for 100)
 
 
 def _machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def measure(backend: str, duration: float) -> tuple[float, float]:
+def measure_headless(backend: str, duration: float) -> tuple[float, float]:
     """(realtime factor, first-run setup seconds) for one backend."""
     t0 = time.perf_counter()
     sim = Simulation(state=hover_state(), backend=backend)
@@ -34,22 +46,249 @@ def measure(backend: str, duration: float) -> tuple[float, float]:
     t0 = time.perf_counter()
     for _ in range(n):
         step()
-    wall = time.perf_counter() - t0
-    return duration / wall, setup
+    return duration / (time.perf_counter() - t0), setup
 
 
-def run_bench(duration: float, backend: str = "all") -> int:
-    backends = ["python", "numba"] if backend == "all" else [backend]
-    print(f"quad-sitl bench: {duration:g} s simulated per run; {_machine()}")
-    for b in backends:
+def _batch_cases(n: int):
+    from autopilot.batch import Case
+    from autopilot.cascade import Reference
+    from autopilot.params import ParameterSet
+
+    rng = random.Random(0)
+    return [Case(ParameterSet({"SIM_MASS_SCALE": round(rng.uniform(0.8, 1.3), 3),
+                               "DIST_KIND": 3, "DIST_SEED": i,
+                               "POS_X_KP": round(rng.uniform(8, 18), 2)}),
+                 hover_state(), Reference(x=1.0, y=1.0, z=11.0, psi=0.5))
+            for i in range(n)]  # fmt: skip
+
+
+def measure_batch(n: int, sim_seconds: float) -> float:
+    """Vehicle-steps per wall second of the compiled batch stepper (best of three)."""
+    from autopilot.batch import BatchSimulation
+
+    batch = BatchSimulation(_batch_cases(n), 3 * sim_seconds + 0.1)
+    batch.run(0.01)  # compile or load the cache
+    best = 0.0
+    for _ in range(3):
+        t0 = time.perf_counter()
+        batch.run(sim_seconds)
+        best = max(best, n * sim_seconds * 1000 / (time.perf_counter() - t0))
+    return best
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _vehicle(port: int, state: str, *extra: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "tools.cli", "run", "--out", f"udp:127.0.0.1:{port}",
+           "--state-dir", state, "--quiet", *extra]  # fmt: skip
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _client(port: int):
+    from pymavlink import mavutil
+
+    return mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+
+
+def measure_run(speedup: str, sim_seconds: float, state: str) -> float:
+    """Simulated seconds per wall second seen by a pymavlink client receiving telemetry."""
+    port = _free_port()
+    m = _client(port)
+    proc = _vehicle(port, state, "--speedup", speedup)
+    try:
+        m.wait_heartbeat(timeout=10)
+        m.mav.heartbeat_send(6, 8, 0, 0, 0)
+        first = m.recv_match(type="SYSTEM_TIME", blocking=True, timeout=5)
+        t0_wall, t0_sim = time.monotonic(), first.time_boot_ms / 1000
+        last = first
+        while last.time_boot_ms / 1000 - t0_sim < sim_seconds:
+            msg = m.recv_match(type="SYSTEM_TIME", blocking=True, timeout=5)
+            if msg is None:
+                break
+            last = msg
+        return (last.time_boot_ms / 1000 - t0_sim) / (time.monotonic() - t0_wall)
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        m.close()
+
+
+def measure_realtime(seconds: float, state: str) -> dict[str, float]:
+    """The vehicle's own loop statistics at 1x, from its NAMED_VALUE_FLOAT reports."""
+    from mavlink_io.server import LoopStats  # noqa: F401  (the figures' definitions)
+
+    port = _free_port()
+    m = _client(port)
+    proc = _vehicle(port, state)
+    values: dict[str, list[float]] = {}
+    try:
+        m.wait_heartbeat(timeout=10)
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            msg = m.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=1)
+            if msg is not None:
+                values.setdefault(msg.name, []).append(msg.value)
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        m.close()
+    cpu = _cpu_of_idle_vehicle(state)
+    return {
+        "period_mean_ms": statistics.mean(values.get("LOOP_MEAN", [0])),
+        "period_p99_ms": max(values.get("LOOP_P99", [0])),
+        "period_max_ms": max(values.get("LOOP_MAX", [0])),
+        "overruns": sum(values.get("OVERRUNS", [0])),
+        "seconds": len(values.get("LOOP_MEAN", [])),
+        "cpu_pct": cpu,
+    }
+
+
+def _cpu_of_idle_vehicle(state: str, seconds: float = 5.0) -> float:
+    port = _free_port()
+    proc = _vehicle(port, state)
+    time.sleep(1.0)
+    t0 = _proc_cpu(proc.pid)
+    w0 = time.monotonic()
+    time.sleep(seconds)
+    cpu = (_proc_cpu(proc.pid) - t0) / (time.monotonic() - w0) * 100
+    proc.terminate()
+    proc.wait(10)
+    return cpu
+
+
+def _proc_cpu(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def measure_first_heartbeat(state: str, runs: int = 5) -> list[float]:
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    out = []
+    for _ in range(runs):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(10)
+        parser = mavlink.MAVLink(None)
+        t0 = time.monotonic()
+        proc = _vehicle(sock.getsockname()[1], state)
         try:
-            factor, setup = measure(b, duration)
+            while True:
+                data, _ = sock.recvfrom(4096)
+                if any(m.get_type() == "HEARTBEAT" for m in parser.parse_buffer(data) or []):
+                    out.append(time.monotonic() - t0)
+                    break
+        finally:
+            proc.terminate()
+            proc.wait(10)
+            sock.close()
+    return out
+
+
+def measure_params(state: str, sets: int = 200) -> tuple[float, list[float]]:
+    """(seconds to receive every PARAM_VALUE, PARAM_SET round trips in seconds)."""
+    from autopilot.params import PARAMS
+
+    port = _free_port()
+    m = _client(port)
+    proc = _vehicle(port, state)
+    try:
+        m.wait_heartbeat(timeout=10)
+        time.sleep(0.5)
+        while m.recv_match(blocking=False) is not None:
+            pass
+        t0 = time.monotonic()
+        m.mav.param_request_list_send(m.target_system, 1)
+        got = set()
+        while len(got) < len(PARAMS):
+            msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=2)
+            if msg is None:
+                break
+            got.add(msg.param_index)
+        list_time = time.monotonic() - t0
+        rtts = []
+        for i in range(sets):
+            value = 10.0 + (i % 7)
+            t0 = time.monotonic()
+            m.mav.param_set_send(m.target_system, 1, b"POS_Z_KP", value, 9)
+            while True:
+                msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=2)
+                if msg is None or (msg.param_id == "POS_Z_KP" and msg.param_value == value):
+                    break
+            rtts.append(time.monotonic() - t0)
+        return list_time, rtts
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        m.close()
+
+
+def _p99(values: list[float]) -> float:
+    v = sorted(values)
+    return v[min(len(v) - 1, int(0.99 * len(v)))]
+
+
+def _verdict(ok: bool) -> str:
+    return "meets" if ok else "MISSES"
+
+
+def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -> int:
+    print(f"quad-sitl bench, {time.strftime('%Y-%m-%d %H:%M')}; {_machine()}")
+    print("1. headless, nonlinear plant, full cascade, default rates "
+          f"({duration:g} s simulated):")  # fmt: skip
+    notes = {"python": "the readable reference", "numba": "plant compiled, cascade in Python"}
+    for b in ["python", "numba"] if backend == "all" else [backend]:
+        try:
+            factor, setup = measure_headless(b, duration)
         except ImportError:
-            print(f"  {b:<7} not importable here (numba is a dependency: reinstall quad-sitl)")
+            print(f"   {b:<7} not importable here")
             continue
-        flag = "meets" if factor >= TARGET else "below"
+        print(f"   {b:<7} {factor:8.1f}x real time  ({_verdict(factor >= TARGET_HEADLESS)} "
+              f"{TARGET_HEADLESS:g}x; setup {setup:.2f} s; {notes[b]})")  # fmt: skip
+    kernel = measure_batch(1, duration) / 1000.0
+    print(
+        f"   kernel  {kernel:8.1f}x real time  ({_verdict(kernel >= TARGET_HEADLESS)} "
+        f"{TARGET_HEADLESS:g}x; plant and cascade compiled: autopilot/batch.py, N = 1)"
+    )
+    with tempfile.TemporaryDirectory(prefix="quad-sitl-bench-") as state:
+        f_max = measure_run("max", 30.0, state)
         print(
-            f"  {b:<7} {factor:8.1f}x real time  ({flag} the {TARGET:g}x target; "
-            f"setup {setup:.2f} s)"
+            f"2. run --speedup max, default telemetry, one pymavlink client: {f_max:.1f}x "
+            f"({_verdict(f_max >= 200)} 200x)"
         )
+        f_100 = measure_run("100", 60.0, state)
+        print(
+            f"   run --speedup 100: {f_100:.1f}x ({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %;"
+            " pymavlink client only)"
+        )
+        rt = measure_realtime(realtime_s, state)
+        print(
+            f"3. at 1x over {rt['seconds']:.0f} s: tick period mean {rt['period_mean_ms']:.3f} "
+            f"ms, worst per-second p99 {rt['period_p99_ms']:.2f} ms, max "
+            f"{rt['period_max_ms']:.1f} ms, {rt['overruns']:.0f} overruns "
+            f"(ticks > 1 period late); idle CPU {rt['cpu_pct']:.1f} % of one core "
+            f"({_verdict(rt['cpu_pct'] <= 30)} 30 %)"
+        )
+        hb = measure_first_heartbeat(state)
+        print(
+            f"4. first HEARTBEAT after launch: {', '.join(f'{t:.2f}' for t in hb)} s "
+            f"({_verdict(max(hb) <= 1.0)} 1.0 s)"
+        )
+        list_s, rtts = measure_params(state)
+        print(
+            f"5. PARAM_REQUEST_LIST complete in {list_s * 1e3:.0f} ms "
+            f"({_verdict(list_s <= 0.1)} 100 ms); PARAM_SET round trip over {len(rtts)}: "
+            f"median {statistics.median(rtts) * 1e3:.2f} ms, p99 {_p99(rtts) * 1e3:.2f} ms "
+            f"({_verdict(_p99(rtts) <= 0.005)} 5 ms)"
+        )
+    steps = measure_batch(10_000, 0.5)
+    print(
+        f"6. batch stepper, N = 10 000: {steps / 1e6:.2f} million vehicle-steps per second "
+        f"({_verdict(steps >= 1e7)} 10 million; best of three)"
+    )
     return 0

@@ -130,7 +130,7 @@ def cmd_poles(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from tools.bench import run_bench
 
-    return run_bench(args.duration, args.backend)
+    return run_bench(args.duration, args.backend, args.realtime_seconds)
 
 
 def cmd_demo_lazy(args: argparse.Namespace) -> int:
@@ -212,6 +212,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="simulated seconds per wall second, headless")
     p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
     p.add_argument("--backend", choices=["all", "python", "numba"], default="all")
+    p.add_argument(
+        "--realtime-seconds",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="how long the 1x timing runs (default 10)",
+    )
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("params", help="print parameters as a MAVProxy parameter file")

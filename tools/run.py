@@ -69,9 +69,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--log", metavar="DIR", help="record the session as a .tlog in DIR")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
-    p.add_argument("--speedup", default="1", metavar="N|max",
-                   help="simulated seconds per wall second (default 1); 'max' runs as fast as "
-                        "possible. Timers a peer sees are simulated time at every speedup")
+    p.add_argument(
+        "--speedup",
+        default="1",
+        metavar="N|max",
+        help="simulated seconds per wall second (default 1); 'max' runs as fast as "
+        "possible. Timers a peer sees are simulated time at every speedup",
+    )
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--backend", choices=["python", "numba"], default="python")
 

@@ -1,0 +1,358 @@
+"""The batch stepper: N independent vehicles advanced in one compiled call.
+
+Each vehicle has its own airframe scaling, disturbance (kind, magnitude, seed), gains,
+limits, reference and state. ``BatchSimulation.run(seconds)`` advances them all with numba,
+in parallel over vehicles. It is the fast path of ``autopilot.simulation.Simulation`` for
+sweeps and benchmarks, and it is a second statement of the same laws: every line below
+mirrors one of ``position.py`` (eq. 6), ``attitude.py`` (eq. 7), ``mixer.py`` (eq. 2),
+``shaping.py``, ``sitl/dynamics.py`` (eq. 1) and ``sitl/plant.py``, in the same arithmetic
+order, and ``tests/test_batch.py`` holds it to the reference case by case.
+
+Vehicles fly the horizontal position loop (position references, no attitude steps), armed,
+with the disturbance table precomputed from ``sitl.disturbance.Disturbance`` so the random
+sequence is the reference's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from autopilot.cascade import Reference
+from autopilot.params import ParameterSet
+from autopilot.simulation import disturbance_config, plant_airframe
+from sitl.airframe import Airframe, G
+from sitl.disturbance import KINDS, Disturbance
+from sitl.dynamics import nonlinear_accel
+
+_accel = numba.njit(cache=True)(nonlinear_accel)
+TWO_PI = 2.0 * math.pi
+
+# State columns: plant state, clipped rotor speeds, 3 shapers x (r, v, a, r_s, v_s),
+# attitude target (phi_r, theta_r, psi_r, phid_r, thetad_r, u_z), t_pos, has_t_pos, tick.
+X, OMEGA, SHAPER, TARGET, T_POS, HAS_T_POS, TICK = 0, 12, 16, 31, 37, 38, 39
+N_STATE = 40
+# Parameter columns.
+(REF, GAINS, LIM, NOMINAL, PLANT, RATES, DIST) = (0, 4, 16, 27, 31, 40, 43)
+N_PARAM = 53
+
+
+@dataclass
+class Case:
+    """One vehicle of a batch."""
+
+    params: ParameterSet
+    state: Sequence[float]  # initial state, sitl.dynamics.STATE_NAMES order
+    reference: Reference  # position reference (horizontal loop engaged)
+
+
+def pack(
+    case: Case, nominal: Airframe, duration: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(state row, parameter row, disturbance table) of one case."""
+    p = case.params
+    plant = plant_airframe(p, nominal)
+    dist = Disturbance(disturbance_config(p), plant)
+    cfg = dist.config
+    s = np.zeros(N_STATE)
+    s[X : X + 12] = case.state
+    r = case.reference
+    for i in range(3):  # shapers start at rest at the initial position
+        s[SHAPER + 5 * i + 0] = case.state[i]
+        s[SHAPER + 5 * i + 3] = case.state[i]
+    s[TARGET + 5] = nominal.hover_thrust
+    q = np.zeros(N_PARAM)
+    q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
+    q[GAINS : GAINS + 12] = [
+        p[n]
+        for n in (
+            "POS_X_KP",
+            "POS_X_KD",
+            "POS_Y_KP",
+            "POS_Y_KD",
+            "POS_Z_KP",
+            "POS_Z_KD",
+            "ATT_ROLL_KP",
+            "ATT_ROLL_KD",
+            "ATT_PITCH_KP",
+            "ATT_PITCH_KD",
+            "ATT_YAW_KP",
+            "ATT_YAW_KD",
+        )
+    ]
+    q[LIM : LIM + 11] = (
+        p["ATT_TILT_MAX"],
+        p["THR_MIN"],
+        p["THR_MAX"],
+        p["POS_Z_FF"],
+        p["POS_Z_TILT"],
+        p["ATT_D_MODE"] == 0,
+        p["POS_SHAPE"],
+        p["POS_VEL_MAX"],
+        p["POS_ACC_MAX"],
+        4.0,
+        8.0,
+    )
+    q[NOMINAL : NOMINAL + 4] = (nominal.mass, nominal.k_f, nominal.k_tau, nominal.omega_max)
+    q[PLANT : PLANT + 9] = (
+        plant.mass,
+        plant.arm_length,
+        plant.Ixx,
+        plant.Iyy,
+        plant.Izz,
+        plant.J_R,
+        plant.k_f,
+        plant.k_tau,
+        plant.omega_max,
+    )
+    rate = p["SIM_RATE_HZ"]
+    q[RATES : RATES + 3] = (rate // p["POS_RATE_HZ"], rate // p["ATT_RATE_HZ"], 1.0 / rate)
+    active = cfg.kind != "none" and any(dist.peak)
+    q[DIST : DIST + 10] = (
+        KINDS.index(cfg.kind) if active else 0,
+        *dist.peak,
+        cfg.t0,
+        cfg.rate_hz,
+        cfg.freq_hz,
+    )
+    n_rows = math.floor(max(duration - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
+    table = dist.table(n_rows) if cfg.kind == "random" and active else np.zeros((1, 6))
+    return s, q, table  # fmt: skip
+
+
+class BatchSimulation:
+    """N vehicles. ``states`` is (N, 12); ``run`` advances them all."""
+
+    def __init__(self, cases: Sequence[Case], duration: float, airframe: Airframe | None = None):
+        nominal = airframe or Airframe()
+        packed = [pack(c, nominal, duration) for c in cases]
+        self.S = np.array([p[0] for p in packed])
+        self.P = np.array([p[1] for p in packed])
+        rows = max(p[2].shape[0] for p in packed)
+        self.D = np.zeros((len(cases), rows, 6))
+        for i, p in enumerate(packed):
+            self.D[i, : p[2].shape[0]] = p[2]
+        self.duration = duration
+
+    @property
+    def states(self) -> np.ndarray:
+        return self.S[:, X : X + 12]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.S[:, TICK] * self.P[:, RATES + 2]
+
+    def run(self, seconds: float, record_every: int = 0) -> np.ndarray | None:
+        """Advance every vehicle by ``seconds``; with ``record_every`` > 0 return their states
+        every that many ticks, shape (n_records, N, 12)."""
+        n = round(seconds / self.P[0, RATES + 2])
+        if record_every <= 0:
+            _advance(self.S, self.P, self.D, n)
+            return None
+        out = []
+        for _ in range(n // record_every):
+            out.append(self.states.copy())
+            _advance(self.S, self.P, self.D, record_every)
+        out.append(self.states.copy())
+        return np.array(out)
+
+
+@numba.njit(parallel=True, cache=True)
+def _advance(S, P, D, n):
+    for i in numba.prange(S.shape[0]):
+        # Scratch arrays per vehicle, not per tick: allocation was a third of a tick's cost.
+        q, x0, xs = np.zeros(6), np.empty(12), np.empty(12)
+        for _ in range(n):
+            _tick(S[i], P[i], D[i], q, x0, xs)
+
+
+@numba.njit(cache=True, inline="always")
+def _clip(v, lo, hi):
+    return lo if v < lo else hi if v > hi else v
+
+
+@numba.njit(cache=True)
+def _shaper_update(s, j, target, dt, vel_max, acc_max, k, w_f):
+    """shaping.AxisShaper.update on shaper j of state row s."""
+    b = SHAPER + 5 * j
+    d = target - s[b + 3]
+    linear = acc_max / (k * k)
+    if abs(d) <= linear:
+        v_t = k * d
+    else:
+        v_t = math.copysign(math.sqrt(2.0 * acc_max * (abs(d) - 0.5 * linear)), d)
+    v_t = min(max(v_t, -vel_max), vel_max)
+    a_s = min(max((v_t - s[b + 4]) / dt, -acc_max), acc_max)
+    s[b + 4] += a_s * dt
+    s[b + 3] += s[b + 4] * dt
+    a = w_f * w_f * (s[b + 3] - s[b + 0]) - 2.0 * w_f * s[b + 1]
+    s[b + 2] = a
+    s[b + 1] += a * dt
+    s[b + 0] += s[b + 1] * dt
+
+
+@numba.njit(cache=True)
+def _position(s, p, t):
+    """cascade.Cascade.update_position, horizontal loop engaged."""
+    x = s[X : X + 12]
+    dt = t - s[T_POS] if s[HAS_T_POS] else 0.0
+    cpsi, spsi = math.cos(x[5]), math.sin(x[5])
+    a_x = G * (x[4] * cpsi + x[3] * spsi)  # position.hover_acceleration
+    a_y = G * (x[4] * spsi - x[3] * cpsi)
+    L = LIM
+    if p[L + 6]:  # shaping
+        if dt > 0.0:
+            for j in (2, 0, 1):  # z first, as the reference does
+                _shaper_update(s, j, p[REF + j], dt, p[L + 7], p[L + 8], p[L + 9], p[L + 10])
+    else:
+        for j in range(3):
+            b = SHAPER + 5 * j
+            s[b : b + 5] = 0.0
+            s[b + 0] = p[REF + j]
+            s[b + 3] = p[REF + j]
+    g = p[GAINS : GAINS + 12]
+    bx, by, bz = SHAPER, SHAPER + 5, SHAPER + 10
+    # position.tilt_references (eq. 6)
+    e_x, e_y = x[0] - s[bx], x[1] - s[by]
+    de_x, de_y = x[6] - s[bx + 1], x[7] - s[by + 1]
+    dde_x = a_x - s[bx + 2]
+    dde_y = a_y - s[by + 2]
+    a = -(g[0] * e_x + g[1] * de_x)
+    b = g[2] * e_y + g[3] * de_y
+    da = -(g[0] * de_x + g[1] * dde_x)
+    db = g[2] * de_y + g[3] * dde_y
+    theta_r = a * cpsi - b * spsi
+    phi_r = a * spsi + b * cpsi
+    thetad_r = da * cpsi - db * spsi - phi_r * x[11]
+    phid_r = da * spsi + db * cpsi + theta_r * x[11]
+    m = p[L + 0]
+    if theta_r > m or theta_r < -m:
+        theta_r, thetad_r = math.copysign(m, theta_r), 0.0
+    if phi_r > m or phi_r < -m:
+        phi_r, phid_r = math.copysign(m, phi_r), 0.0
+    # position.collective_thrust
+    u_z = -(g[4] * (x[2] - s[bz]) + g[5] * (x[8] - s[bz + 1]))
+    if p[L + 3]:
+        u_z += p[NOMINAL + 0] * G
+    if p[L + 4]:
+        c = math.cos(x[3]) * math.cos(x[4])
+        u_z /= max(c, 0.5)
+    s[TARGET : TARGET + 6] = (phi_r, theta_r, p[REF + 3], phid_r, thetad_r, u_z)
+    s[T_POS] = t
+    s[HAS_T_POS] = 1.0
+
+
+@numba.njit(cache=True)
+def _attitude(s, p, t):
+    """cascade.Cascade.update_attitude: eq. (7) and the mixer; sets the rotor command."""
+    x = s[X : X + 12]
+    phi_r0, theta_r0, psi_r, phid_r, thetad_r, u_z = s[TARGET : TARGET + 6]
+    L = LIM
+    dt = t - s[T_POS] if s[HAS_T_POS] else 0.0
+    m = max(p[L + 0], abs(phi_r0), abs(theta_r0))
+    phi_r = min(max(phi_r0 + phid_r * dt, -m), m)
+    theta_r = min(max(theta_r0 + thetad_r * dt, -m), m)
+    if not p[L + 5]:
+        phid_r = thetad_r = 0.0
+    g = p[GAINS : GAINS + 12]
+    u_phi = -(g[6] * (x[3] - phi_r) + g[7] * (x[9] - phid_r))
+    u_theta = -(g[8] * (x[4] - theta_r) + g[9] * (x[10] - thetad_r))
+    e_psi = (x[5] - psi_r + math.pi) % TWO_PI - math.pi  # attitude.wrap_pi
+    u_psi = -(g[10] * e_psi + g[11] * x[11])
+    # mixer.mix on the nominal airframe
+    k_f, k_tau, w_max = p[NOMINAL + 1], p[NOMINAL + 2], p[NOMINAL + 3]
+    f_max = k_f * w_max**2
+    u_z = _clip(u_z, p[L + 1] * 4.0 * f_max, p[L + 2] * 4.0 * f_max)
+    base = 0.25 * u_z
+    room = min(base, f_max - base)
+    need = 0.5 * max(abs(u_phi), abs(u_theta))
+    if need > room:
+        sc = room / need
+        u_phi, u_theta = u_phi * sc, u_theta * sc
+    f1 = base + 0.5 * u_theta
+    f3 = base - 0.5 * u_theta
+    f2 = base + 0.5 * u_phi
+    f4 = base - 0.5 * u_phi
+    y = 0.25 * u_psi * k_f / k_tau
+    hi = min(f_max - max(f1, f3), f2, f4)
+    lo = max(-f1, -f3, f2 - f_max, f4 - f_max)
+    y = _clip(y, lo, hi)
+    inv_kf = 1.0 / k_f
+    wp = p[PLANT + 8]  # the plant clips to its own omega_max (plant.Plant.step)
+    s[OMEGA + 0] = _clip(math.sqrt(abs(f1 + y) * inv_kf), 0.0, wp)
+    s[OMEGA + 1] = _clip(math.sqrt(abs(f2 - y) * inv_kf), 0.0, wp)
+    s[OMEGA + 2] = _clip(math.sqrt(abs(f3 + y) * inv_kf), 0.0, wp)
+    s[OMEGA + 3] = _clip(math.sqrt(abs(f4 - y) * inv_kf), 0.0, wp)
+
+
+@numba.njit(cache=True)
+def _disturbance(p, d, t, q):
+    """sitl.disturbance.Disturbance.value, into ``q``."""
+    kind = p[DIST]
+    t0, rate, freq = p[DIST + 7], p[DIST + 8], p[DIST + 9]
+    if kind == 0 or t < t0:
+        q[:] = 0.0
+        return q
+    if kind == 1:
+        q[:] = p[DIST + 1 : DIST + 7]
+    elif kind == 2:
+        sn = math.sin(2.0 * math.pi * freq * (t - t0))
+        for i in range(6):
+            q[i] = p[DIST + 1 + i] * sn
+    else:
+        k = math.floor((t - t0) * rate + 1e-9)
+        k = min(k, d.shape[0] - 1)
+        q[:] = d[k]
+    return q
+
+
+@numba.njit(cache=True)
+def _tick(s, p, d, q, x0, xs):
+    """autopilot.simulation.Simulation.step, armed."""
+    dt = p[RATES + 2]
+    k = int(s[TICK])
+    t = k * dt
+    if k % int(p[RATES + 0]) == 0:
+        _position(s, p, t)
+    if k % int(p[RATES + 1]) == 0:
+        _attitude(s, p, t)
+    _disturbance(p, d, t, q)
+    # plant.Plant.step: RK4 (sitl.fast) and the ground
+    w = s[OMEGA : OMEGA + 4]
+    k_f, k_tau = p[PLANT + 6], p[PLANT + 7]
+    s1, s2, s3, s4 = w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]
+    u_z = k_f * (s1 + s2 + s3 + s4)
+    u_phi = k_f * (s2 - s4)
+    u_theta = k_f * (s1 - s3)
+    u_psi = k_tau * (s1 - s2 + s3 - s4)
+    om = w[0] - w[1] + w[2] - w[3]
+    m, L, Ixx, Iyy, Izz, J_R = (
+        p[PLANT],
+        p[PLANT + 1],
+        p[PLANT + 2],
+        p[PLANT + 3],
+        p[PLANT + 4],
+        p[PLANT + 5],
+    )
+    x0[:] = s[X : X + 12]
+    k1 = _accel(x0, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+    for i in range(12):
+        xs[i] = x0[i] + 0.5 * dt * k1[i]
+    k2 = _accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+    for i in range(12):
+        xs[i] = x0[i] + 0.5 * dt * k2[i]
+    k3 = _accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+    for i in range(12):
+        xs[i] = x0[i] + dt * k3[i]
+    k4 = _accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+    for i in range(12):
+        s[X + i] = x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    if s[X + 2] < 0.0 or (s[X + 2] == 0.0 and s[X + 8] < 0.0):
+        psi = s[X + 5]
+        s[X + 2 : X + 12] = 0.0
+        s[X + 5] = psi
+    s[TICK] = k + 1

@@ -1,0 +1,61 @@
+"""The compiled batch stepper against the readable reference, case by case."""
+
+import numpy as np
+import pytest
+
+from autopilot.batch import BatchSimulation, Case
+from autopilot.cascade import Reference
+from autopilot.params import ParameterSet
+from autopilot.simulation import Simulation
+
+HOVER = (0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+CASES = [
+    ({}, Reference(x=1.0, y=1.0, z=11.0, psi=0.5)),
+    ({"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 0.8, "DIST_KIND": 3, "DIST_SEED": 7},
+     Reference(x=-1.0, z=10.0)),
+    ({"POS_X_KP": 20.0, "ATT_PITCH_KD": 3.0, "DIST_KIND": 2, "DIST_MAG": 100.0},
+     Reference(x=2.0, y=-0.5, z=9.0, psi=-1.0)),
+    ({"POS_SHAPE": 0, "ATT_D_MODE": 0, "DIST_KIND": 1, "DIST_T0": 1.0}, Reference(z=10.5)),
+    ({"ATT_D_MODE": 1}, Reference(x=0.05, z=10.0)),  # the unstable cascade diverges alike
+]  # fmt: skip
+DURATION = 4.0
+
+
+def reference_run(params, ref, duration=DURATION):
+    sim = Simulation(ParameterSet(params), state=HOVER)
+    for name in ("x", "y", "z", "psi"):
+        setattr(sim.reference, name, getattr(ref, name))
+    out = [sim.state]
+    for _ in range(round(duration * 1000) // 100):
+        for _ in range(100):
+            sim.step()
+        out.append(sim.state)
+    return np.array(out)
+
+
+def test_batch_equals_reference_case_by_case():
+    batch = BatchSimulation([Case(ParameterSet(p), HOVER, r) for p, r in CASES], DURATION)
+    got = batch.run(DURATION, record_every=100)
+    for i, (p, r) in enumerate(CASES):
+        want = reference_run(p, r)
+        assert got[:, i].shape == want.shape
+        np.testing.assert_allclose(got[:, i], want, rtol=1e-9, atol=1e-9, err_msg=str(p))
+
+
+def test_vehicles_are_independent():
+    one = BatchSimulation([Case(ParameterSet(CASES[1][0]), HOVER, CASES[1][1])], DURATION)
+    many = BatchSimulation([Case(ParameterSet(p), HOVER, r) for p, r in CASES], DURATION)
+    one.run(DURATION)
+    many.run(DURATION)
+    np.testing.assert_array_equal(one.states[0], many.states[1])
+    assert not np.allclose(many.states[0], many.states[1])
+
+
+@pytest.mark.parametrize("n", [1, 8])
+def test_split_runs_equal_one_run(n):
+    a = BatchSimulation([Case(ParameterSet(CASES[2][0]), HOVER, CASES[2][1])], DURATION)
+    b = BatchSimulation([Case(ParameterSet(CASES[2][0]), HOVER, CASES[2][1])], DURATION)
+    a.run(DURATION)
+    for _ in range(n):
+        b.run(DURATION / n)
+    np.testing.assert_array_equal(a.states, b.states)

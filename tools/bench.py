@@ -22,6 +22,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from autopilot.experiment import hover_state
 from autopilot.simulation import Simulation
@@ -94,14 +95,51 @@ def _client(port: int):
     return mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
 
 
-def measure_run(speedup: str, sim_seconds: float, state: str) -> float:
-    """Simulated seconds per wall second seen by a pymavlink client receiving telemetry."""
+MAVSDK_LISTENER = """
+import asyncio, sys
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+async def main():
+    async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as sdk:
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{sys.argv[1]}")
+        system = await sdk.first_autopilot(timeout_s=10.0)
+        async for _ in TelemetryAsync(system).subscribe_position():
+            pass
+asyncio.run(main())
+"""
+
+
+def _other_clients(state: str) -> tuple[list[str], list[subprocess.Popen]]:
+    """MAVProxy and MAVSDK, each on a link of its own: the --out arguments and processes."""
+    import shutil
+
+    mavproxy = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
+    ports = [_free_port(), _free_port()]
+    procs = [
+        subprocess.Popen([sys.executable, mavproxy, f"--master=udpin:127.0.0.1:{ports[0]}",
+                          "--nowait"], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, cwd=state),
+        subprocess.Popen([sys.executable, "-c", MAVSDK_LISTENER, str(ports[1])],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+    ]  # fmt: skip
+    outs = [a for p in ports for a in ("--out", f"udp:127.0.0.1:{p}")]
+    return outs, procs
+
+
+def measure_run(speedup: str, sim_seconds: float, state: str, with_clients: bool = False) -> float:
+    """Simulated seconds per wall second seen by a pymavlink client receiving telemetry;
+    ``with_clients`` also connects MAVProxy and MAVSDK on links of their own."""
     port = _free_port()
     m = _client(port)
-    proc = _vehicle(port, state, "--speedup", speedup)
+    extra, others = _other_clients(state) if with_clients else ([], [])
+    proc = _vehicle(port, state, "--speedup", speedup, *extra)
     try:
+        if with_clients:
+            time.sleep(3.0)  # let MAVProxy download parameters and MAVSDK connect
         m.wait_heartbeat(timeout=10)
         m.mav.heartbeat_send(6, 8, 0, 0, 0)
+        while m.recv_match(blocking=False) is not None:  # what queued up is not a rate
+            pass
         first = m.recv_match(type="SYSTEM_TIME", blocking=True, timeout=5)
         t0_wall, t0_sim = time.monotonic(), first.time_boot_ms / 1000
         last = first
@@ -112,8 +150,12 @@ def measure_run(speedup: str, sim_seconds: float, state: str) -> float:
             last = msg
         return (last.time_boot_ms / 1000 - t0_sim) / (time.monotonic() - t0_wall)
     finally:
-        proc.terminate()
-        proc.wait(10)
+        for p in [proc, *others]:
+            p.terminate()
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
         m.close()
 
 

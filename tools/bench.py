@@ -100,7 +100,8 @@ import asyncio, sys
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 async def main():
-    async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as sdk:
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as sdk:
         await sdk.add_any_connection(f"udpin://127.0.0.1:{sys.argv[1]}")
         system = await sdk.first_autopilot(timeout_s=10.0)
         async for _ in TelemetryAsync(system).subscribe_position():

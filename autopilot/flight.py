@@ -30,6 +30,8 @@ GROUND_REFERENCE = -1.0  # m: below ground, so an armed vehicle on the ground id
 LANDED_DISARM_S = 1.0  # s on the ground in LAND before disarming
 FORCE_CODE = 21196  # MAVLink's arm/disarm force code in param2
 MODE_PERIOD_TICKS = 20  # mode logic every 20 physics ticks (50 Hz at 1 kHz)
+RUNAWAY_TILT = 1.5  # rad: beyond the paper's |phi|, |theta| < pi/2 the model is meaningless
+RUNAWAY_RATE = 50.0  # rad/s on any axis
 
 
 class Mode(enum.Enum):
@@ -67,9 +69,21 @@ class FlightController:
     ) -> None:
         self.sim = Simulation(params, airframe, armed=False, backend=backend)
         self.params = self.sim.params
+        self.events: deque[Event] = deque(maxlen=100)
+        self._boot()
+
+    def reboot(self) -> tuple[bool, str]:
+        """Restart the simulation landed at home, disarmed, with the same parameters."""
+        if self.armed and not self.sim.plant.on_ground:
+            return False, "Reboot: vehicle is flying"
+        self.sim = Simulation(self.params, self.sim.nominal, armed=False, backend=self.sim.backend)
+        self._boot()
+        self._event("notice", "Rebooted: landed at home, parameters kept")
+        return True, ""
+
+    def _boot(self) -> None:
         self.mode = Mode.LOITER
         self.flying = False  # a takeoff was commanded and no landing has completed since
-        self.events: deque[Event] = deque(maxlen=100)
         self._rtl_phase = ""
         self._ground_since: float | None = None
         self._failsafe = False
@@ -257,8 +271,35 @@ class FlightController:
         if self.sim.tick % MODE_PERIOD_TICKS == 0:
             self._update_modes(MODE_PERIOD_TICKS * self.sim.plant.dt)
 
+    def check_faults(self) -> str | None:
+        """Numerical divergence of the plant or the controllers, as a reason, or None."""
+        x = self.state
+        if not all(math.isfinite(v) for v in x):
+            return "state is not finite"
+        if max(abs(x[3]), abs(x[4])) > RUNAWAY_TILT:
+            return f"runaway attitude (tilt {max(abs(x[3]), abs(x[4])):.2f} rad)"
+        if max(abs(x[9]), abs(x[10]), abs(x[11])) > RUNAWAY_RATE:
+            return "runaway attitude rate"
+        plant = self.sim.plant
+        if plant.last_impact_speed > self.params["FS_CRASH_SPEED"]:
+            speed, plant.last_impact_speed = plant.last_impact_speed, 0.0
+            return f"hit the ground at {speed:.1f} m/s"
+        plant.last_impact_speed = 0.0
+        return None
+
+    def _fault(self, reason: str) -> None:
+        """Stop the motors and disarm; a non-finite state is put back on the ground at home."""
+        if not all(math.isfinite(v) for v in self.state):
+            self.sim.plant.state = (0.0,) * 12
+        self._disarm(f"Fault: {reason}; motors stopped, disarmed")
+        self.events[-1].severity = "critical"
+
     def _update_modes(self, dt: float) -> None:
         if not self.armed:
+            return
+        fault = self.check_faults()
+        if fault:
+            self._fault(fault)
             return
         p = self.params
         x = self.state

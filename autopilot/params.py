@@ -120,6 +120,7 @@ _SETTINGS = [
     _p("LAND_SPEED", 0.5, "m/s", 0.1, 5.0, "descent speed in LAND and at the end of RTL"),
     _p("RTL_ALT", 15.0, "m", 1.0, 500.0, "height above home at which RTL returns"),
     _p("FS_GCS_TIMEOUT", 5.0, "s", 0.5, 120.0, "ground-station heartbeat loss before LAND"),
+    _p("FS_CRASH_SPEED", 5.0, "m/s", 0.5, 100.0, "ground impact faster than this is a crash"),
     # Plant.
     _p("SIM_MODEL", 0, "", 0, 1, "plant model: 0 nonlinear eq. (1), 1 hover-linear eq. (3)", int),
     _p("SIM_MASS_SCALE", 1.0, "", 0.2, 5.0, "plant mass factor (controller not told)"),

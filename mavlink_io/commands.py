@@ -172,6 +172,16 @@ def _reposition(vehicle, link, cmd):
     return (ACCEPTED, None) if ok else (TEMP_REJECTED, reason)
 
 
+def _reboot(vehicle, link, cmd):
+    """param1 = 1 reboots the autopilot; shutdown and other components are not supported."""
+    if cmd.p[0] != 1.0:
+        return UNSUPPORTED, "Reboot: only param1 = 1 (reboot autopilot) is supported"
+    ok, reason = vehicle.fc.reboot()
+    if ok:
+        vehicle.rebooted()
+    return (ACCEPTED, None) if ok else (DENIED, reason)
+
+
 def _message_id(value: float) -> int | None:
     if not math.isfinite(value) or value != int(value) or not 0 <= value < 2**24:
         return None
@@ -228,4 +238,5 @@ HANDLERS = {
     M.MAV_CMD_REQUEST_MESSAGE: _request_message,
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _autopilot_capabilities,
     M.MAV_CMD_GET_HOME_POSITION: _get_home,
+    M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: _reboot,
 }

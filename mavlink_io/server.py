@@ -113,6 +113,12 @@ class Server:
         next_report = wall0 + 1.0
         last_start = None
         while self.running and (n_end is None or sim.tick - tick0 < n_end):
+            if vehicle.fc.sim is not sim:  # rebooted: a new simulation, a new time base
+                done = sim.tick - tick0
+                sim = vehicle.fc.sim
+                tick0 = sim.tick - done
+                wall0 = time.monotonic() - done * period
+                last_start = None
             if paced:
                 deadline = wall0 + (sim.tick - tick0) * period
                 now = time.monotonic()

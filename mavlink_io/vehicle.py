@@ -178,6 +178,16 @@ class MavlinkVehicle:
                 next_due = min(next_due, when)
         self._next_due = next_due
 
+    def rebooted(self) -> None:
+        """The simulation restarted at t = 0: streams, the failsafe and caches start over."""
+        for i in self._due:
+            self._due[i] = {mid: 0.0 for mid in self._due[i]}
+            self._wall_sent[i] = {}
+        self._next_due = 0.0
+        self._gcs_last = None
+        self.command_cache.clear()
+        self._last_text.clear()
+
     def loop_report(self, summary: dict[str, float]) -> None:
         """The loop statistics of the last wall second, as NAMED_VALUE_FLOAT to every link."""
         t_ms = self.telemetry.time_boot_ms

@@ -57,6 +57,7 @@ class Plant:
             raise ValueError(f"state must have {N_STATES} entries, got {len(self.state)}")
         self.omega: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)  # rad/s, after clipping
         self._command: Sequence[float] | None = None
+        self.last_impact_speed = 0.0  # m/s, vertical speed at the last touchdown
 
     @property
     def on_ground(self) -> bool:
@@ -76,6 +77,8 @@ class Plant:
         else:
             x = rk4_step(self._f, t, self.state, self.dt, w, q, self.airframe)
         if x[2] < 0.0 or (x[2] == 0.0 and x[8] < 0.0):
+            if x[8] < -0.05:
+                self.last_impact_speed = -x[8]
             x = ground_contact(x)
         self.state = x
         return x

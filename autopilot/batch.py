@@ -121,7 +121,7 @@ def pack(
     )
     n_rows = math.floor(max(duration - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
     table = dist.table(n_rows) if cfg.kind == "random" and active else np.zeros((1, 6))
-    return s, q, table  # fmt: skip
+    return s, q, table
 
 
 class BatchSimulation:

@@ -11,13 +11,17 @@ from autopilot.simulation import Simulation
 HOVER = (0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 CASES = [
     ({}, Reference(x=1.0, y=1.0, z=11.0, psi=0.5)),
-    ({"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 0.8, "DIST_KIND": 3, "DIST_SEED": 7},
-     Reference(x=-1.0, z=10.0)),
-    ({"POS_X_KP": 20.0, "ATT_PITCH_KD": 3.0, "DIST_KIND": 2, "DIST_MAG": 100.0},
-     Reference(x=2.0, y=-0.5, z=9.0, psi=-1.0)),
+    (
+        {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 0.8, "DIST_KIND": 3, "DIST_SEED": 7},
+        Reference(x=-1.0, z=10.0),
+    ),
+    (
+        {"POS_X_KP": 20.0, "ATT_PITCH_KD": 3.0, "DIST_KIND": 2, "DIST_MAG": 100.0},
+        Reference(x=2.0, y=-0.5, z=9.0, psi=-1.0),
+    ),
     ({"POS_SHAPE": 0, "ATT_D_MODE": 0, "DIST_KIND": 1, "DIST_T0": 1.0}, Reference(z=10.5)),
     ({"ATT_D_MODE": 1}, Reference(x=0.05, z=10.0)),  # the unstable cascade diverges alike
-]  # fmt: skip
+]
 DURATION = 4.0
 
 

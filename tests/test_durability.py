@@ -33,9 +33,25 @@ def test_corrupt_file_falls_back_to_backup_then_defaults(tmp_path):
 @pytest.mark.slow
 def test_corrupt_file_at_start_is_reported(tmp_path):
     (tmp_path / "quad-sitl-sys1.parm").write_text("POS_X_KP not-a-number\n")
-    r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--state-dir", str(tmp_path),
-                        "--duration", "0.5", "--quiet", "--out", f"udp:127.0.0.1:{free_udp_port()}"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "run",
+            "--state-dir",
+            str(tmp_path),
+            "--duration",
+            "0.5",
+            "--quiet",
+            "--out",
+            f"udp:127.0.0.1:{free_udp_port()}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 0
     assert "unreadable" in r.stderr and "starting from defaults" in r.stderr
 

@@ -52,8 +52,10 @@ class MavproxyConsole:
                     return t, line
             seen = len(self.lines)
             time.sleep(0.05)
-        raise AssertionError(f"MAVProxy never printed {pattern!r}; got:\n" +
-                             "\n".join(line for _, line in self.lines[-30:]))  # fmt: skip
+        raise AssertionError(
+            f"MAVProxy never printed {pattern!r}; got:\n"
+            + "\n".join(line for _, line in self.lines[-30:])
+        )
 
     def close(self) -> None:
         if self.proc.poll() is None:
@@ -93,8 +95,11 @@ def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
         while time.monotonic() < deadline and z > -2.9:
             mp.send("status LOCAL_POSITION_NED")
             time.sleep(1.0)
-            zs = [float(m.group(1)) for _, line in mp.lines
-                  if (m := re.search(r"LOCAL_POSITION_NED.*\bz : ([-\d.e]+)", line))]  # fmt: skip
+            zs = [
+                float(m.group(1))
+                for _, line in mp.lines
+                if (m := re.search(r"LOCAL_POSITION_NED.*\bz : ([-\d.e]+)", line))
+            ]
             z = zs[-1] if zs else 0.0
         assert z < -2.9, "MAVProxy did not see the vehicle climb to 3 m"
         # MAVProxy's guided sends DO_REPOSITION (COMMAND_INT): 2 m north, 3 m above home
@@ -122,8 +127,12 @@ def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
 
 def test_mavsdk_health_param_arm_takeoff_move_land(vehicle):
     v = vehicle("--quiet", "--set", "LAND_SPEED=1.5")
-    r = subprocess.run([sys.executable, str(CLIENTS / "mavsdk_flight.py"), str(v.port)],
-                       capture_output=True, text=True, timeout=150)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, str(CLIENTS / "mavsdk_flight.py"), str(v.port)],
+        capture_output=True,
+        text=True,
+        timeout=150,
+    )
     steps = {}
     for line in r.stdout.splitlines():
         if line.startswith("{"):

@@ -74,8 +74,9 @@ def test_param_download_is_complete_by_index(vehicle):
     m = connect(v.port)
     m.mav.param_request_list_send(m.target_system, 1)
     got = {}
-    wait_for(m, "PARAM_VALUE", lambda p: got.setdefault(p.param_index, p) and
-             len(got) == len(PARAMS), 5)  # fmt: skip
+    wait_for(
+        m, "PARAM_VALUE", lambda p: got.setdefault(p.param_index, p) and len(got) == len(PARAMS), 5
+    )
     assert sorted(got) == list(range(len(PARAMS)))
 
 
@@ -107,25 +108,58 @@ def test_two_instances_share_a_ground_station_port(vehicle, tmp_path):
 
 
 def test_instance_defaults_are_printed(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--instance", "3",
-                        "--duration", "0.2", "--state-dir", str(tmp_path), "--quiet"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "run",
+            "--instance",
+            "3",
+            "--duration",
+            "0.2",
+            "--state-dir",
+            str(tmp_path),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 0, r.stderr
     assert "sysid 4" in r.stdout and "udp:127.0.0.1:14550" in r.stdout
     assert "udp:127.0.0.1:14543" in r.stdout
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--out", "udp:10.1.2.3:14550"], "not a loopback address"),
-    (["--out", "udp:127.0.0.1:notaport"], "is not a number"),
-    (["--sysid", "300"], "--sysid must be in 1..255"),
-    (["--set", "POS_X_KP=nan"], "POS_X_KP"),
-    (["--home", "91,0,0"], "out of range"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--out", "udp:10.1.2.3:14550"], "not a loopback address"),
+        (["--out", "udp:127.0.0.1:notaport"], "is not a number"),
+        (["--sysid", "300"], "--sysid must be in 1..255"),
+        (["--set", "POS_X_KP=nan"], "POS_X_KP"),
+        (["--home", "91,0,0"], "out of range"),
+    ],
+)
 def test_run_user_errors(tmp_path, args, message):
-    r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--state-dir", str(tmp_path),
-                        "--duration", "1", *args], cwd=ROOT, capture_output=True, text=True,
-                       timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "run",
+            "--state-dir",
+            str(tmp_path),
+            "--duration",
+            "1",
+            *args,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
 
 
@@ -139,13 +173,31 @@ def test_tlog_is_readable_by_mavlogdump_and_plots(vehicle, tmp_path):
     wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z < -1.9, 10)
     v.stop()
     (log,) = logdir.glob("*.tlog")
-    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
-                           "COMMAND_LONG,LOCAL_POSITION_NED", str(log)],
-                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    dump = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pymavlink.tools.mavlogdump",
+            "--types",
+            "COMMAND_LONG,LOCAL_POSITION_NED",
+            str(log),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     if dump.returncode != 0:  # older pymavlink: the script is installed, not a module
-        dump = subprocess.run([sys.executable.replace("python", "mavlogdump.py"), "--types",
-                               "COMMAND_LONG,LOCAL_POSITION_NED", str(log)],
-                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        dump = subprocess.run(
+            [
+                sys.executable.replace("python", "mavlogdump.py"),
+                "--types",
+                "COMMAND_LONG,LOCAL_POSITION_NED",
+                str(log),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     assert "COMMAND_LONG" in dump.stdout and "LOCAL_POSITION_NED" in dump.stdout
     png = tmp_path / "plot.png"
     r = subprocess.run(

@@ -17,10 +17,12 @@ def _still_serving(h):
 
 @pytest.mark.parametrize(
     "damage, reason",
-    [(lambda x: (*x[:3], math.nan, *x[4:]), "not finite"),
-     (lambda x: (*x[:4], 1.6, *x[5:]), "runaway attitude"),
-     (lambda x: (*x[:9], 80.0, *x[10:]), "runaway attitude")],  # rate, or tilt 20 ms on
-)  # fmt: skip
+    [
+        (lambda x: (*x[:3], math.nan, *x[4:]), "not finite"),
+        (lambda x: (*x[:4], 1.6, *x[5:]), "runaway attitude"),
+        (lambda x: (*x[:9], 80.0, *x[10:]), "runaway attitude"),
+    ],  # rate, or tilt 20 ms on
+)
 def test_divergence_disarms_and_keeps_serving(damage, reason):
     h = Harness()
     h.take_off(5.0)

@@ -32,14 +32,19 @@ def scripted_run(speedup: float) -> list[tuple[float, ...]]:
         return action
 
     script = {
-        0: [client.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0),
+        0: [
+            client.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0),
             client.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),
-            client.command_long_encode(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 3.0)],
+            client.command_long_encode(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 3.0),
+        ],
         1500: [client.param_set_encode(1, 1, b"POS_X_KP", 20.0, 9)],
-        2000: [client.set_position_target_local_ned_encode(0, 1, 1, 1, 2552, 1.0, 0.5, -3.0,
-                                                           0, 0, 0, 0, 0, 0, 0.5, 0)],
+        2000: [
+            client.set_position_target_local_ned_encode(
+                0, 1, 1, 1, 2552, 1.0, 0.5, -3.0, 0, 0, 0, 0, 0, 0, 0.5, 0
+            )
+        ],
         3000: [client.param_set_encode(1, 1, b"ATT_ROLL_KP", 9.0, 9)],
-    }  # fmt: skip
+    }
     for tick, msgs in script.items():
         for msg in msgs:
             server.at_tick(tick, inject(msg))

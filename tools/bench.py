@@ -56,11 +56,21 @@ def _batch_cases(n: int):
     from autopilot.params import ParameterSet
 
     rng = random.Random(0)
-    return [Case(ParameterSet({"SIM_MASS_SCALE": round(rng.uniform(0.8, 1.3), 3),
-                               "DIST_KIND": 3, "DIST_SEED": i,
-                               "POS_X_KP": round(rng.uniform(8, 18), 2)}),
-                 hover_state(), Reference(x=1.0, y=1.0, z=11.0, psi=0.5))
-            for i in range(n)]  # fmt: skip
+    return [
+        Case(
+            ParameterSet(
+                {
+                    "SIM_MASS_SCALE": round(rng.uniform(0.8, 1.3), 3),
+                    "DIST_KIND": 3,
+                    "DIST_SEED": i,
+                    "POS_X_KP": round(rng.uniform(8, 18), 2),
+                }
+            ),
+            hover_state(),
+            Reference(x=1.0, y=1.0, z=11.0, psi=0.5),
+        )
+        for i in range(n)
+    ]
 
 
 def measure_batch(n: int, sim_seconds: float) -> float:
@@ -84,8 +94,18 @@ def _free_port() -> int:
 
 
 def _vehicle(port: int, state: str, *extra: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "tools.cli", "run", "--out", f"udp:127.0.0.1:{port}",
-           "--state-dir", state, "--quiet", *extra]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "tools.cli",
+        "run",
+        "--out",
+        f"udp:127.0.0.1:{port}",
+        "--state-dir",
+        state,
+        "--quiet",
+        *extra,
+    ]
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -117,12 +137,19 @@ def _other_clients(state: str) -> tuple[list[str], list[subprocess.Popen]]:
     mavproxy = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
     ports = [_free_port(), _free_port()]
     procs = [
-        subprocess.Popen([sys.executable, mavproxy, f"--master=udpin:127.0.0.1:{ports[0]}",
-                          "--nowait"], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, cwd=state),
-        subprocess.Popen([sys.executable, "-c", MAVSDK_LISTENER, str(ports[1])],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-    ]  # fmt: skip
+        subprocess.Popen(
+            [sys.executable, mavproxy, f"--master=udpin:127.0.0.1:{ports[0]}", "--nowait"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            cwd=state,
+        ),
+        subprocess.Popen(
+            [sys.executable, "-c", MAVSDK_LISTENER, str(ports[1])],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        ),
+    ]
     outs = [a for p in ports for a in ("--out", f"udp:127.0.0.1:{p}")]
     return outs, procs
 
@@ -282,8 +309,7 @@ def _verdict(ok: bool) -> str:
 
 def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -> int:
     print(f"quad-sitl bench, {time.strftime('%Y-%m-%d %H:%M')}; {_machine()}")
-    print("1. headless, nonlinear plant, full cascade, default rates "
-          f"({duration:g} s simulated):")  # fmt: skip
+    print(f"1. headless, nonlinear plant, full cascade, default rates ({duration:g} s simulated):")
     notes = {"python": "the readable reference", "numba": "plant compiled, cascade in Python"}
     for b in ["python", "numba"] if backend == "all" else [backend]:
         try:
@@ -291,8 +317,10 @@ def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -
         except ImportError:
             print(f"   {b:<7} not importable here")
             continue
-        print(f"   {b:<7} {factor:8.1f}x real time  ({_verdict(factor >= TARGET_HEADLESS)} "
-              f"{TARGET_HEADLESS:g}x; setup {setup:.2f} s; {notes[b]})")  # fmt: skip
+        print(
+            f"   {b:<7} {factor:8.1f}x real time  ({_verdict(factor >= TARGET_HEADLESS)} "
+            f"{TARGET_HEADLESS:g}x; setup {setup:.2f} s; {notes[b]})"
+        )
     kernel = measure_batch(1, duration) / 1000.0
     print(
         f"   kernel  {kernel:8.1f}x real time  ({_verdict(kernel >= TARGET_HEADLESS)} "

@@ -115,6 +115,7 @@ class Server:
         while self.running and (n_end is None or sim.tick - tick0 < n_end):
             if vehicle.fc.sim is not sim:  # rebooted: a new simulation, a new time base
                 done = sim.tick - tick0
+                stats.sim0 -= sim.t  # the window keeps counting simulated time across it
                 sim = vehicle.fc.sim
                 tick0 = sim.tick - done
                 wall0 = time.monotonic() - done * period

@@ -139,7 +139,7 @@ def _datagrams(rng: np.random.Generator, n: int) -> list[bytes]:
     hostile fields, unknown message ids, wrong targets: a quarter of each family."""
     c = M.MAVLink(None, srcSystem=255, srcComponent=190)
     pool = []
-    for i in range(400):
+    for _ in range(400):
         f = [float(v) for v in rng.choice([0.0, 1.0, -1.0, 1e9, np.nan, np.inf, -np.inf], 11)]
         tgt = int(rng.choice([0, 1, 2, 9]))
         pool.append(

@@ -22,6 +22,7 @@ from autopilot.flight import FlightController
 from mavlink_io import commands, identity, setpoints
 from mavlink_io.frames import Home
 from mavlink_io.params_proto import ParamServer, ParamStore
+from mavlink_io.signing import Signing
 from mavlink_io.telemetry import DEFAULT_RATES_HZ, MAX_RATE_HZ, STREAM_GROUPS, Telemetry
 
 M = mavlink
@@ -57,6 +58,7 @@ class MavlinkVehicle:
         store: ParamStore | None = None,
         recorder: Callable[[bytes], None] | None = None,
         wall_clock: Callable[[], float] = time.monotonic,
+        signing: Signing | None = None,
     ) -> None:
         if not 1 <= system_id <= 255:
             raise ValueError(f"system id must be in 1..255, got {system_id}")
@@ -65,6 +67,7 @@ class MavlinkVehicle:
         self.home = home or Home()
         self.recorder = recorder  # gets every packed message, sent or received (tlog)
         self.wall_clock = wall_clock  # for the wall-second telemetry cap and the GCS failsafe
+        self.signing = signing
         self._builder = M.MAVLink(None, srcSystem=system_id, srcComponent=identity.COMPONENT_ID)
         self.telemetry = Telemetry(fc, self.home, self._builder)
         self.params = ParamServer(fc.params, store)
@@ -91,6 +94,8 @@ class MavlinkVehicle:
     def add_link(self, link) -> None:
         i = len(self.links)
         self.links.append(link)
+        if self.signing is not None:
+            self.signing.setup_link(link.mav, i)
         self._rates[i] = {
             mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in DEFAULT_RATES_HZ.items()
         }
@@ -138,6 +143,8 @@ class MavlinkVehicle:
         self.fc.step()
         if self.fc.sim.tick % GCS_CHECK_TICKS == 0:
             self._check_gcs()
+            if self.signing is not None:
+                self.signing.tick(self.links)
         if self.fc.events:
             while self.fc.events:
                 e = self.fc.events.popleft()
@@ -222,6 +229,11 @@ class MavlinkVehicle:
         if not self._for_me(msg):
             self.counters["ignored_target"] += 1
             return
+        if self.signing is not None:
+            why = self.signing.check(msg, self.link_index(link))
+            if why is not None:
+                self.statustext(f"{mtype} rejected: {why} (signing is on)", "warning", link)
+                return
         handler = self._HANDLERS.get(mtype)
         if handler is not None:
             handler(self, link, msg)

@@ -32,13 +32,21 @@ class MemoryLink:
 
 class Harness:
     def __init__(
-        self, params=None, store_path=None, system_id=1, client_sysid=255, wall_clock=None
+        self,
+        params=None,
+        store_path=None,
+        system_id=1,
+        client_sysid=255,
+        wall_clock=None,
+        signing=None,
     ):
         """``wall_clock`` defaults to simulated time: the harness runs at 1x by its own clock."""
         self.fc = FlightController(ParameterSet(params or {}))
         store = ParamStore(store_path) if store_path else None
         clock = wall_clock or (lambda: self.fc.t)
-        self.vehicle = MavlinkVehicle(self.fc, system_id, Home(), store, wall_clock=clock)
+        self.vehicle = MavlinkVehicle(
+            self.fc, system_id, Home(), store, wall_clock=clock, signing=signing
+        )
         self.link = MemoryLink(system_id)
         self.vehicle.add_link(self.link)
         self.client = M.MAVLink(None, srcSystem=client_sysid, srcComponent=190)

@@ -147,3 +147,43 @@ def test_mavsdk_health_param_arm_takeoff_move_land(vehicle):
     assert moved["north"] > 2.9 and abs(moved["east"]) < 0.05 and abs(moved["heading"] - 90) < 3
     assert "landed" in steps
     assert read_param_file(v.state_dir / "quad-sitl-sys1.parm")["POS_X_KP"] == 14.25
+
+
+def test_signed_mavproxy_and_pymavlink_fly_unsigned_orders_are_refused(vehicle, tmp_path):
+    from mavlink_io.signing import key_from_passphrase
+    from tests.conftest import command, connect, free_udp_port, wait_for
+
+    keyfile = tmp_path / "signing.key"
+    keyfile.write_text("quadsitl-test-passphrase\n")
+    mp_port = free_udp_port()
+    v = vehicle("--quiet", "--signing-key", str(keyfile), "--out", f"udp:127.0.0.1:{mp_port}")
+    # pymavlink with the key: its orders are obeyed
+    m = connect(v.port)
+    m.setup_signing(key_from_passphrase("quadsitl-test-passphrase"), sign_outgoing=True)
+    assert command(m, 176, 1, 4) == 0
+    # MAVProxy's signing module with the same passphrase sets a parameter
+    mp = MavproxyConsole(mp_port, tmp_path)
+    try:
+        mp.wait(r"Received \d+ parameters", 20)  # unsigned reads are allowed
+        mp.send("signing key quadsitl-test-passphrase")
+        time.sleep(0.5)
+        for _ in range(20):
+            mp.send("param set POS_Y_KD 3.5")
+            time.sleep(0.3)
+            if read_param_file(v.state_dir / "quad-sitl-sys1.parm").get("POS_Y_KD") == 3.5:
+                break
+        assert read_param_file(v.state_dir / "quad-sitl-sys1.parm")["POS_Y_KD"] == 3.5
+    finally:
+        mp.close()
+    # a client without the key is refused, and told so
+    from pymavlink import mavutil
+
+    plain_port = free_udp_port()
+    v2 = vehicle("--quiet", "--signing-key", str(keyfile), port=plain_port, state_dir=tmp_path)
+    plain = mavutil.mavlink_connection(f"udpin:127.0.0.1:{plain_port}", source_system=250)
+    plain.wait_heartbeat(timeout=10)
+    plain.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    st = wait_for(plain, "STATUSTEXT", lambda s: "signing is on" in s.text, 5)
+    assert "unsigned" in st.text
+    assert plain.recv_match(type="COMMAND_ACK", blocking=True, timeout=1) is None
+    assert v2.proc.poll() is None

@@ -19,6 +19,7 @@ from mavlink_io import frames
 from mavlink_io.links import Endpoint, UdpLink, parse_endpoint
 from mavlink_io.params_proto import ParamStore
 from mavlink_io.server import Server
+from mavlink_io.signing import Signing, read_key_file
 from mavlink_io.tlog import TlogWriter
 from mavlink_io.vehicle import MavlinkVehicle
 
@@ -68,6 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="where the parameter file is kept (default: working directory)",
     )
     p.add_argument("--log", metavar="DIR", help="record the session as a .tlog in DIR")
+    p.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing: FILE holds a passphrase, the key is its SHA-256 "
+        "(as MAVProxy's 'signing key PASSPHRASE')",
+    )
     p.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds")
     p.add_argument(
         "--speedup",
@@ -113,7 +120,12 @@ def build(args: argparse.Namespace):
     recorder = None
     if args.log:
         recorder = TlogWriter(Path(args.log), sysid, lambda: fc.t)
-    vehicle = MavlinkVehicle(fc, sysid, home, store, recorder)
+    signing = None
+    if args.signing_key:
+        signing = Signing(
+            read_key_file(args.signing_key), state_dir / f"quad-sitl-sys{sysid}.signing-clock"
+        )
+    vehicle = MavlinkVehicle(fc, sysid, home, store, recorder, signing=signing)
     try:
         links = [UdpLink(e, sysid, 1) for e in outs + listens]
     except OSError as exc:
@@ -136,8 +148,15 @@ def parse_speedup(text: str) -> float:
     return value
 
 
-def connect_help(outs: list[Endpoint], listens: list[Endpoint], sysid: int) -> str:
+def connect_help(
+    outs: list[Endpoint], listens: list[Endpoint], sysid: int, signed: bool = False
+) -> str:
     lines = [f"quad-sitl: vehicle sysid {sysid} (ArduCopter identity, MAVLink 2) is running."]
+    if signed:
+        lines.append(
+            "  signing is on: commands, setpoints and PARAM_SET must be signed "
+            "(MAVProxy: 'signing key PASSPHRASE')"
+        )
     for e in outs:
         lines.append(f"  sending to {e}: connect with")
         lines.append(f"    mavproxy.py --master=udpin:{e.host}:{e.port}")
@@ -174,7 +193,7 @@ def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
 
 def cmd_run(args: argparse.Namespace) -> int:
     server, vehicle, outs, listens, warning, recorder, _ = build(args)
-    print(connect_help(outs, listens, vehicle.system_id), flush=True)
+    print(connect_help(outs, listens, vehicle.system_id, vehicle.signing is not None), flush=True)
     if warning:
         print(f"quad-sitl: warning: {warning}", file=sys.stderr, flush=True)
 
@@ -193,6 +212,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         server.run(args.duration, report)
     finally:
+        if vehicle.signing is not None:
+            vehicle.signing.save()
         for link in server.links:
             link.close()
         if recorder is not None:

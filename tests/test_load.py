@@ -57,7 +57,7 @@ def test_flood_neither_slows_the_loop_nor_starves_the_others(vehicle):
     t_start = time.monotonic()
     th.start()
     try:
-        next_cmd = time.monotonic()
+        next_cmd = sent_at = time.monotonic()
         while time.monotonic() - t_start < 5.0:
             for i, c in enumerate(clients):
                 while (msg := c.recv_match(blocking=False)) is not None:

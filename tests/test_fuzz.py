@@ -1,16 +1,13 @@
 """Bad input: structure-aware fuzzing in process, and 100 000 datagrams over real UDP."""
 
 import math
-import time
 
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from autopilot.params import PARAMS, SPECS
-from tests.conftest import command, connect, free_udp_port, wait_for
 from tests.mavlink_harness import Harness
 
 M = mavlink
@@ -134,91 +131,12 @@ def test_hostile_messages_never_reach_the_controllers(msgs):
     assert all(math.isfinite(v) for v in h.fc.state)
 
 
-def _datagrams(rng: np.random.Generator, n: int) -> list[bytes]:
-    """Random bytes, truncated frames, frames with a flipped byte (bad CRC), frames with
-    hostile fields, unknown message ids, wrong targets: a quarter of each family."""
-    c = M.MAVLink(None, srcSystem=255, srcComponent=190)
-    pool = []
-    for _ in range(400):
-        f = [float(v) for v in rng.choice([0.0, 1.0, -1.0, 1e9, np.nan, np.inf, -np.inf], 11)]
-        tgt = int(rng.choice([0, 1, 2, 9]))
-        pool.append(
-            c.command_long_encode(
-                tgt, 1, int(rng.choice([400, 22, 21, 176, 192, 511, 512, 246, 9999])), 0, *f[:7]
-            ).pack(c)
-        )
-        pool.append(
-            c.set_position_target_local_ned_encode(
-                0, tgt, 1, int(rng.integers(0, 12)), int(rng.integers(0, 4096)), *f
-            ).pack(c)
-        )
-        pool.append(
-            c.param_set_encode(1, 1, b"POS_X_KP", float(rng.choice([np.nan, -5.0, 1e6])), 9).pack(c)
-        )
-        pool.append(c.param_request_list_encode(tgt, 1).pack(c))
-        frame = bytearray(c.heartbeat_encode(6, 8, 0, 0, 0).pack(c))
-        frame[7:10] = int(rng.integers(300, 2**24)).to_bytes(3, "little")  # unknown id
-        pool.append(bytes(frame))
-    out = []
-    for i in range(n):
-        family = i % 4
-        if family == 0:
-            out.append(rng.bytes(int(rng.integers(1, 300))))
-        else:
-            frame = bytearray(pool[int(rng.integers(0, len(pool)))])
-            if family == 1:
-                frame = frame[: int(rng.integers(1, len(frame)))]
-            elif family == 2:
-                j = int(rng.integers(0, len(frame)))
-                frame[j] ^= 1 << int(rng.integers(0, 8))
-            out.append(bytes(frame))
-    return out
-
-
 @pytest.mark.slow
-def test_100k_datagrams_leave_the_vehicle_flying(vehicle):
-    import socket
+def test_100k_datagrams_leave_the_vehicle_flying(tmp_path):
+    from tools.selftest import fuzz
 
-    listen = free_udp_port()
-    v = vehicle("--quiet", "--listen", f"udp:127.0.0.1:{listen}")
-    m = connect(v.port)
-    m.mav.heartbeat_send(6, 8, 0, 0, 0)
-    rng = np.random.default_rng(2026)
-    datagrams = _datagrams(rng, 100_000)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sent = 0
-    loop_ms, speedups = [], []
-    t0 = time.monotonic()
-    for i, d in enumerate(datagrams):
-        sock.sendto(d, ("127.0.0.1", listen))
-        sent += 1
-        if i % 500 == 499:  # about 10 000 datagrams a second, and watch the loop meanwhile
-            time.sleep(0.05)
-            while (msg := m.recv_match(type="NAMED_VALUE_FLOAT", blocking=False)) is not None:
-                if msg.name == "LOOP_MEAN":
-                    loop_ms.append(msg.value)
-                elif msg.name == "SPEEDUP":
-                    speedups.append(msg.value)
-            m.mav.heartbeat_send(6, 8, 0, 0, 0)
-    wall = time.monotonic() - t0
-    sock.close()
-    assert sent == 100_000 and v.proc.poll() is None, "the vehicle died"
-    assert speedups and min(speedups) > 0.9, speedups  # the loop held its rate under fire
-    assert loop_ms and max(loop_ms) < 1.1, loop_ms
-    # afterwards: it answers, and it flies a step
-    while m.recv_match(blocking=False) is not None:
-        pass
-    command(m, 400, 0, 21196)
-    command(m, 246, 1)
-    m.mav.param_request_read_send(1, 1, b"POS_X_KP", -1)
-    assert wait_for(m, "PARAM_VALUE", lambda p: p.param_id == "POS_X_KP", 3).param_value == 13.0
-    assert command(m, 176, 1, 4) == 0
-    assert command(m, 400, 1) == 0
-    assert command(m, 22, 0, 0, 0, 0, 0, 0, 3.0) == 0
-    wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z < -2.9, 15)
-    m.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, 1.0, 0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0)
-    wait_for(m, "LOCAL_POSITION_NED", lambda p: abs(p.x - 1.0) < 0.02, 10)
-    print(
-        f"fuzz: {sent} datagrams in {wall:.1f} s, loop mean {max(loop_ms):.3f} ms worst, "
-        f"speedup held >= {min(speedups):.2f}"
-    )
+    f = fuzz(tmp_path, n=100_000)
+    print(f"\nfuzz: {f}")
+    assert f["datagrams"] == 100_000 and f["crashes"] == 0
+    assert f["speedup_min"] > 0.95 and f["tick_mean_max_ms"] < 1.05  # the loop held its rate
+    assert f["answers"] and f["flies"]

@@ -105,3 +105,12 @@ def test_signing_clock_survives_restarts(tmp_path):
     b = Signing(KEY, clock)
     assert b.timestamp >= a.timestamp
     assert "key" not in repr(b).lower() or KEY.hex() not in repr(b)
+
+
+@pytest.mark.slow
+def test_forged_replayed_and_unsigned_orders_over_udp(tmp_path):
+    from tools.selftest import forgeries
+
+    s = forgeries(tmp_path, n=20)
+    assert s["genuine_accepted"] == 1
+    assert s["forged_rejected"] == s["replayed_rejected"] == s["unsigned_rejected"] == 20

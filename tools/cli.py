@@ -133,6 +133,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return run_bench(args.duration, args.backend, args.realtime_seconds)
 
 
+def cmd_selftest(args: argparse.Namespace) -> int:
+    from tools.selftest import run_selftest
+
+    return run_selftest()
+
+
 def cmd_demo_lazy(args: argparse.Namespace) -> int:
     from tools.demo import cmd_demo
 
@@ -198,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG.tlog")
     p.add_argument("--out", metavar="FILE.png", help="default: LOG.png beside the log")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("selftest", help="reliability figures: fuzz, flood, kill -9, signing")
+    p.set_defaults(func=cmd_selftest)
 
     p = sub.add_parser("reproduce", help="run the paper's study: Figs. 3-6 and Table II")
     p.add_argument("--out", default="reproduce_out", metavar="DIR")

@@ -11,7 +11,8 @@ its arrival; receive work per poll is bounded (``links.MAX_DATAGRAMS_PER_POLL`` 
 Statistics are kept per wall second: tick period (mean, p99, max), lateness against the
 deadline, overruns (ticks that started more than one period late) and the speedup achieved.
 They are printed in the status line and sent as NAMED_VALUE_FLOAT (LOOP_MEAN, LOOP_P99,
-LOOP_MAX in ms, OVERRUNS, SPEEDUP).
+LOOP_MAX in ms, OVERRUNS, SPEEDUP, and CLOCK_ERR: simulated minus wall time since start, in
+ms, scaled by the speedup).
 """
 
 from __future__ import annotations
@@ -154,6 +155,12 @@ class Server:
             if now >= next_report:
                 next_report = now + 1.0
                 summary = stats.summary(vehicle.fc.t)
+                # simulated minus wall time since start, ms: never more than a tick ahead
+                summary["clock_err_ms"] = (
+                    1e3 * ((sim.tick - tick0) * sim.plant.dt - (now - wall0) * self.speedup)
+                    if paced
+                    else 0.0
+                )
                 vehicle.telemetry.load_percent = summary["load_pct"]
                 vehicle.loop_report(summary)
                 if every_second is not None:

@@ -42,6 +42,7 @@ LOOP_VALUES = (
     (b"LOOP_MAX", "period_max_ms"),
     (b"OVERRUNS", "overruns"),
     (b"SPEEDUP", "speedup"),
+    (b"CLOCK_ERR", "clock_err_ms"),
 )
 GCS_CHECK_TICKS = 100  # failsafe check period, physics ticks
 WALL_CAP_HZ = 50.0  # no stream goes out on a link more often than this per wall second

@@ -246,3 +246,27 @@ def test_speedup_keeps_peer_timers_sane(vehicle):
     time.sleep(3.5)
     hb = wait_for(m, "HEARTBEAT", lambda h: h.get_srcSystem() == 1 and h.custom_mode == 9, 3)
     assert hb.custom_mode == 9  # LAND
+
+
+def test_client_vanishing_mid_download_or_mid_command_leaves_nothing_stuck(vehicle):
+    from pymavlink import mavutil
+
+    from autopilot.params import PARAMS
+
+    port = free_udp_port()
+    v = vehicle("--quiet", "--listen", f"udp:127.0.0.1:{port}")
+    for _ in range(3):  # ask for everything, or start a command, and vanish at once
+        gone = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=201)
+        gone.mav.param_request_list_send(1, 1)
+        gone.mav.command_long_send(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0)
+        gone.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        gone.close()
+    m = connect(v.port)
+    m.mav.param_request_list_send(m.target_system, 1)
+    got = {}
+    wait_for(
+        m, "PARAM_VALUE", lambda p: got.setdefault(p.param_index, p) and len(got) == len(PARAMS), 5
+    )
+    assert command(m, 400, 0) == 0  # the vanished client's arm is undone by this one
+    assert command(m, 176, 1, 5) == 0
+    assert v.proc.poll() is None

@@ -187,7 +187,8 @@ def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
         f"pitch{math.degrees(p):+6.1f} yaw{math.degrees(y):+7.1f} deg  clients {clients}  "
         f"tick {stats['period_mean_ms']:.3f}/{stats['period_p99_ms']:.2f}/"
         f"{stats['period_max_ms']:.1f} ms mean/p99/max, {stats['overruns']} overruns, "
-        f"x{stats['speedup']:.1f}, {stats['load_pct']:.0f}% cpu"
+        f"x{stats['speedup']:.1f}, clock {stats['clock_err_ms']:+.2f} ms, "
+        f"{stats['load_pct']:.0f}% cpu"
     )
 
 

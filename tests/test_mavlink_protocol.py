@@ -566,3 +566,16 @@ def test_garbage_bytes_are_counted_not_fatal():
     h.send_bytes(bytes(range(256)))
     acks = h.command(512, M.MAVLINK_MSG_ID_HOME_POSITION)
     assert acks and acks[0].result == ACCEPTED
+
+
+def test_no_parameter_name_or_value_writes_outside_the_parameter_file(tmp_path):
+    state = tmp_path / "state"
+    state.mkdir()
+    store = state / "p.parm"
+    h = Harness(store_path=store)
+    for name in (b"../escape", b"/etc/passwd", b"..\\x", b"POS_X_KP/../../y", b"\x00\xff"):
+        h.send(h.mav.param_set_encode(1, 1, name, 1.0, M.MAV_PARAM_TYPE_REAL32))
+    h.send(h.mav.param_set_encode(1, 1, b"POS_X_KP", 14.0, M.MAV_PARAM_TYPE_REAL32))
+    files = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    assert [str(f) for f in files] == ["state/p.parm"]
+    assert read_param_file(store) == {"POS_X_KP": 14.0}

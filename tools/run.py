@@ -181,10 +181,15 @@ def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
     n, e, d = frames.ned_from_nwu(x[0], x[1], x[2])
     r, p, y = frames.euler_ned_from_paper(x[3], x[4], x[5])
     clients = sum(link.live_peers() for link in links)
+    c = vehicle.counters
+    refused = (c["rejected_setpoints"] + c["refused_commands"] + vehicle.params.refused
+               + (sum(v for k, v in vehicle.signing.counters.items() if k != "accepted")
+                  if vehicle.signing else 0))  # fmt: skip
     return (
         f"t={fc.t:8.1f}s {fc.mode.value:<6} {'ARMED' if fc.armed else 'disarmed':<8} "
         f"N{n:+7.2f} E{e:+7.2f} D{d:+7.2f} m  roll{math.degrees(r):+6.1f} "
         f"pitch{math.degrees(p):+6.1f} yaw{math.degrees(y):+7.1f} deg  clients {clients}  "
+        f"refused {refused}, ignored {c['ignored_target']}, bad frames {c['bad_frames']}  "
         f"tick {stats['period_mean_ms']:.3f}/{stats['period_p99_ms']:.2f}/"
         f"{stats['period_max_ms']:.1f} ms mean/p99/max, {stats['overruns']} overruns, "
         f"x{stats['speedup']:.1f}, clock {stats['clock_err_ms']:+.2f} ms, "

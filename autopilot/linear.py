@@ -12,6 +12,7 @@ with ``theta_r' = -(k_x^p x' + k_x^d g·theta)`` when the D term acts on the err
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,3 +88,94 @@ def axis_poles(axis: str, g: Gains, lim: Limits, af: Airframe) -> AxisPoles:
 def cascade_poles(g: Gains, lim: Limits, af: Airframe) -> dict[str, AxisPoles]:
     """Poles of every axis, keyed by axis name."""
     return {axis: axis_poles(axis, g, lim, af) for axis in AXES}
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Stability margins of one open loop, broken at the plant input."""
+
+    loop: str
+    gain_margin_db: float  # inf when the phase never reaches -180°
+    phase_margin_deg: float
+    crossover_rad_s: float  # gain crossover, rad/s
+
+    def describe(self) -> str:
+        gm = "inf" if math.isinf(self.gain_margin_db) else f"{self.gain_margin_db:.1f} dB"
+        return (
+            f"{self.loop:>12}: gain margin {gm:>9}, phase margin "
+            f"{self.phase_margin_deg:6.1f}° at {self.crossover_rad_s:7.2f} rad/s"
+        )
+
+
+def _margins(name: str, L, w: np.ndarray) -> LoopMargins:
+    s = 1j * w
+    resp = L(s)
+    mag = np.abs(resp)
+    phase = np.unwrap(np.angle(resp))
+    pm, wc = math.inf, math.nan
+    cross = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
+    if len(cross):
+        i = cross[-1]
+        wc = float(w[i])
+        pm = float(np.degrees(phase[i]) + 180.0)
+        pm = (pm + 180.0) % 360.0 - 180.0
+    gm = math.inf
+    ph = np.degrees(phase) + 180.0
+    pc = np.nonzero(np.diff(np.sign(((ph + 180.0) % 360.0) - 180.0)))[0]
+    for i in pc:
+        if abs(((ph[i] + 180.0) % 360.0) - 180.0) < 5.0:  # a real crossing, not a wrap
+            gm = min(gm, float(-20.0 * np.log10(mag[i])))
+    return LoopMargins(name, gm, pm, wc)
+
+
+def loop_margins(g: Gains, lim: Limits, af: Airframe) -> list[LoopMargins]:
+    """Margins of the inner (attitude, yaw, altitude) and outer (x, y) loops.
+
+    Inner: L = b(K^p + K^d s)/s² with b = L/I. Outer: the position PD around the closed inner
+    loop, L = (k^p + k^d s)·g·T_in(s)/s², where T_in is the inner response to its reference
+    (with the error-rate D term it is b(K^d s + K^p)/(s² + b K^d s + b K^p)).
+    """
+    w = np.logspace(-2, 4, 20000)
+    out = []
+    inner = {"roll": (g.roll_kp, g.roll_kd, af.arm_length / af.Ixx),
+             "pitch": (g.pitch_kp, g.pitch_kd, af.arm_length / af.Iyy),
+             "yaw": (g.yaw_kp, g.yaw_kd, 1.0 / af.Izz),
+             "z": (g.z_kp, g.z_kd, 1.0 / af.mass)}  # fmt: skip
+    for name, (kp, kd, b) in inner.items():
+        out.append(
+            _margins(f"{name} (inner)", lambda s, kp=kp, kd=kd, b=b: b * (kp + kd * s) / s**2, w)
+        )
+    for name, (kp, kd, key) in {
+        "x": (g.x_kp, g.x_kd, "pitch"),
+        "y": (g.y_kp, g.y_kd, "roll"),
+    }.items():
+        Kp, Kd, b = inner[key]
+        if lim.error_rate_d:
+
+            def t_in(s, Kp=Kp, Kd=Kd, b=b):
+                return b * (Kd * s + Kp) / (s**2 + b * Kd * s + b * Kp)
+        else:
+
+            def t_in(s, Kp=Kp, Kd=Kd, b=b):
+                return b * Kp / (s**2 + b * Kd * s + b * Kp)
+
+        out.append(
+            _margins(
+                f"{name} (outer)",
+                lambda s, kp=kp, kd=kd, t=t_in: (kp + kd * s) * G * t(s) / s**2,
+                w,
+            )
+        )
+    return out
+
+
+def warnings_for(g: Gains, lim: Limits, af: Airframe, min_damping: float = 0.15) -> list[str]:
+    """One line per axis of the linear cascade that is unstable or badly damped."""
+    out = []
+    for p in cascade_poles(g, lim, af).values():
+        worst = max(p.poles, key=lambda z: z.real)
+        if not p.stable:
+            out.append(f"{p.axis} loop unstable (pole {_fmt(worst)})")
+        elif p.damping < min_damping:
+            out.append(f"{p.axis} loop badly damped (damping {p.damping:.2f})")
+    return out

@@ -273,11 +273,25 @@ class MavlinkVehicle:
             self.statustext(refusal, "warning", link)
 
     def _on_param_set(self, link, msg) -> None:
+        before = self.fc.params.version
         reply, refusal = self.params.set(self._builder, msg)
         if reply is not None:
             self.broadcast(reply)
         if refusal:
             self.statustext(refusal, "warning")
+        elif self.fc.params.version != before:
+            for text in self.loop_warnings():
+                self.statustext(f"Warning: {text}", "warning")
+
+    def loop_warnings(self) -> list[str]:
+        """Axes of the linear cascade that the current parameters make unstable or badly
+        damped (``autopilot.linear.warnings_for``)."""
+        from autopilot.gains import Gains, Limits
+        from autopilot.linear import warnings_for
+
+        p = self.fc.params
+        return warnings_for(Gains.from_params(p), Limits.from_params(p),
+                            self.fc.sim.plant.airframe)  # fmt: skip
 
     def _on_request_data_stream(self, link, msg) -> None:
         ids = STREAM_GROUPS.get(msg.req_stream_id)

@@ -73,6 +73,11 @@ def test_poles_warns_on_an_unstable_cascade():
     assert ok.returncode == 0 and "UNSTABLE" not in ok.stdout
     bad = run("poles", "--set", "ATT_D_MODE=1")
     assert bad.returncode == 1 and "UNSTABLE" in bad.stdout and "x" in bad.stderr
+    assert "phase margin" in ok.stdout and "x (outer)" in bad.stdout
+    step = run(
+        "step", "--axis", "z", "--amplitude", "1", "--duration", "1", "--set", "ATT_D_MODE=1"
+    )
+    assert step.returncode == 0 and "warning: x loop unstable" in step.stderr
 
 
 def test_params_defaults_is_a_loadable_file(tmp_path):

@@ -579,3 +579,13 @@ def test_no_parameter_name_or_value_writes_outside_the_parameter_file(tmp_path):
     files = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
     assert [str(f) for f in files] == ["state/p.parm"]
     assert read_param_file(store) == {"POS_X_KP": 14.0}
+
+
+def test_a_destabilising_parameter_change_is_warned():
+    h = Harness()
+    h.received()
+    h.send(h.mav.param_set_encode(1, 1, b"ATT_D_MODE", 1.0, M.MAV_PARAM_TYPE_INT32))
+    texts = h.texts()
+    assert any("Warning: x loop unstable" in t for t in texts), texts
+    h.send(h.mav.param_set_encode(1, 1, b"ATT_D_MODE", 0.0, M.MAV_PARAM_TYPE_INT32))
+    assert not any("Warning" in t for t in h.texts())

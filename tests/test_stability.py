@@ -47,3 +47,34 @@ def test_nonlinear_plant_diverges_with_rate_only_d_and_settles_with_error_rate()
     assert good.metrics.percent_error < 0.5
     tail = bad.response[len(bad.response) // 2 :]
     assert np.ptp(tail) > 0.5  # a growing oscillation, far beyond the 0.05 m step
+
+
+def test_margins_agree_with_the_poles():
+    from autopilot.linear import loop_margins, warnings_for
+
+    good = {m.loop: m for m in loop_margins(Gains(), Limits(), AF)}
+    assert all(m.phase_margin_deg > 45 for m in good.values())
+    bad = {m.loop: m for m in loop_margins(Gains(), Limits(error_rate_d=False), AF)}
+    assert bad["x (outer)"].phase_margin_deg < 0  # unstable: negative phase margin
+    assert 0 < bad["y (outer)"].phase_margin_deg < 5  # stable, barely (damping 0.01)
+    # inner loops do not depend on the D-term choice
+    assert bad["pitch (inner)"].phase_margin_deg == pytest.approx(
+        good["pitch (inner)"].phase_margin_deg
+    )
+    assert warnings_for(Gains(), Limits(), AF) == []
+    w = warnings_for(Gains(), Limits(error_rate_d=False), AF)
+    assert any(t.startswith("x loop unstable") for t in w)
+    assert any(t.startswith("y loop badly damped") for t in w)
+
+
+def test_pm_of_a_pure_pd_on_a_double_integrator_is_analytic():
+    import math
+
+    from autopilot.linear import loop_margins
+
+    # z: L = (kp + kd s)/(m s²); at crossover the phase is -180 + atan(kd w / kp)
+    g = Gains(z_kp=13.0, z_kd=3.0)
+    z = next(m for m in loop_margins(g, Limits(), AF) if m.loop == "z (inner)")
+    w = z.crossover_rad_s
+    assert abs(complex(13, 3 * w)) / (AF.mass * w * w) == pytest.approx(1.0, rel=2e-3)
+    assert z.phase_margin_deg == pytest.approx(math.degrees(math.atan(3 * w / 13)), abs=0.2)

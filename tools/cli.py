@@ -62,6 +62,7 @@ def cmd_step(args: argparse.Namespace) -> int:
 
     params = _load_params(args)
     af = _load_airframe(args)
+    _warn_unstable(params, af)
     result = fly_step(args.axis, args.amplitude, args.duration, params, af, backend=args.backend)
     if args.plot:
         from tools.plotting import plot_steps
@@ -87,6 +88,16 @@ def cmd_step(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"  plot                {args.plot}")
     return 0
+
+
+def _warn_unstable(params: ParameterSet, af) -> None:
+    from autopilot.gains import Gains, Limits
+    from autopilot.linear import warnings_for
+    from autopilot.simulation import plant_airframe
+
+    for w in warnings_for(Gains.from_params(params), Limits.from_params(params),
+                          plant_airframe(params, af)):  # fmt: skip
+        print(f"quad-sitl: warning: {w} (see 'quad-sitl poles')", file=sys.stderr)
 
 
 def _fmt_s(v: float) -> str:
@@ -121,6 +132,11 @@ def cmd_poles(args: argparse.Namespace) -> int:
     unstable = [p.axis for p in poles.values() if not p.stable]
     for p in poles.values():
         print("  " + p.describe())
+    from autopilot.linear import loop_margins
+
+    print("loop margins (open loop broken at each loop's input):")
+    for m in loop_margins(Gains.from_params(params), Limits.from_params(params), af):
+        print("  " + m.describe())
     if unstable:
         print(f"WARNING: unstable axes: {', '.join(unstable)}", file=sys.stderr)
         return 1

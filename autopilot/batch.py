@@ -55,6 +55,8 @@ def pack(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(state row, parameter row, disturbance table) of one case."""
     p = case.params
+    if p["COMP_XY"] or p["COMP_Z"] or p["COMP_ATT"]:
+        raise ValueError("the batch stepper has no compensator yet: use Simulation for COMP_*")
     plant = plant_airframe(p, nominal)
     dist = Disturbance(disturbance_config(p), plant)
     cfg = dist.config

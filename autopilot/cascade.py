@@ -7,14 +7,17 @@ call. The controller knows only the *nominal* airframe, never the plant's scaled
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from autopilot.attitude import attitude_pd
+from autopilot.attitude import attitude_pd, wrap_pi
+from autopilot.compensator import DisturbanceObserver
 from autopilot.gains import Gains, Limits
 from autopilot.mixer import mix
 from autopilot.position import collective_thrust, hover_acceleration, tilt_references
 from autopilot.shaping import AxisShaper, ShaperLimits
-from sitl.airframe import Airframe
+from sitl.airframe import Airframe, G
+from sitl.dynamics import rotor_inputs
 
 
 @dataclass
@@ -62,6 +65,13 @@ class Cascade:
         self._shaper_limits = ShaperLimits(limits.vel_max, limits.acc_max)
         self._t_pos: float | None = None
         self.u = (0.0, 0.0, 0.0, 0.0)  # last virtual inputs (u_z, u_phi, u_theta, u_psi)
+        self.pos_dt, self.att_dt = 1.0 / 250, 1.0 / 500  # s, set by the scheduler
+        self._applied = (airframe.hover_thrust, 0.0, 0.0, 0.0)  # after the mixer's limits
+        self._observers: dict[str, DisturbanceObserver] = {}
+        self._observer_config: tuple | None = None
+        self._observers_fresh = True
+        self._psi_unwrapped = 0.0
+        self.q_hat = (0.0,) * 6  # the compensator's estimates, x y z roll pitch yaw
 
     def reset(
         self, x: float, y: float, z: float, vx: float = 0.0, vy: float = 0.0, vz: float = 0.0
@@ -70,6 +80,7 @@ class Cascade:
         for shaper, r, v in zip(self.shapers, (x, y, z), (vx, vy, vz), strict=True):
             shaper.reset(r, v, self._shaper_limits)
         self._t_pos = None
+        self._observers_fresh = True
 
     def stop_here(self, x) -> tuple[float, float, float]:
         """Brake the shaped reference from the vehicle's state; returns where it will stop."""
@@ -83,6 +94,7 @@ class Cascade:
 
     def update_position(self, t: float, x, ref: Reference) -> AttitudeTarget:
         g, lim = self.gains, self.limits
+        self._last_state = x
         sx, sy, sz = self.shapers
         dt = 0.0 if self._t_pos is None else t - self._t_pos
         a_x, a_y = hover_acceleration(x)
@@ -99,9 +111,21 @@ class Cascade:
             sz.reset(ref.z)
             sx.reset(ref.x)
             sy.reset(ref.y)
+        q_x = q_y = q_z = 0.0
+        if lim.comp_xy or lim.comp_z or lim.comp_att:
+            obs = self._compensator()
+            if lim.comp_xy:
+                q_x = obs["x"].update(x[0], a_x / G)  # x'' = g(A_x + q_x), eq. (4)
+                q_y = obs["y"].update(x[1], a_y / G)
+            if lim.comp_z:
+                u_vert = self._applied[0] * math.cos(x[3]) * math.cos(x[4]) - (
+                    self.airframe.mass * G
+                )  # fmt: skip
+                q_z = obs["z"].update(x[2], u_vert)  # z'' = (u + q_z)/m
+            self.q_hat = (q_x, q_y, q_z, *self.q_hat[3:])
         if ref.horizontal:
             phi_r, theta_r, phid_r, thetad_r = tilt_references(
-                x, a_x, a_y, sx.r, sy.r, sx.v, sy.v, sx.a, sy.a, g, lim
+                x, a_x, a_y, sx.r, sy.r, sx.v, sy.v, sx.a, sy.a, g, lim, q_x, q_y
             )
         else:
             # Released: the paper's attitude step; the horizontal shapers wait where the
@@ -111,7 +135,7 @@ class Cascade:
             m = ATTITUDE_REF_MAX
             phi_r, theta_r = min(max(ref.phi, -m), m), min(max(ref.theta, -m), m)
             phid_r = thetad_r = 0.0
-        u_z = collective_thrust(x, sz.r, sz.v, g, lim, self.airframe.mass)
+        u_z = collective_thrust(x, sz.r, sz.v, g, lim, self.airframe.mass, q_z)
         self.target = AttitudeTarget(phi_r, theta_r, ref.psi, phid_r, thetad_r, u_z)
         self._t_pos = t
         return self.target
@@ -119,6 +143,7 @@ class Cascade:
     def update_attitude(self, t: float, x) -> tuple[float, float, float, float]:
         """Rotor speed commands [rad/s] from eq. (7) and the mixer."""
         tg, lim = self.target, self.limits
+        self._last_state = x
         # First-order hold: between position ticks the references move at their rates.
         dt = 0.0 if self._t_pos is None else t - self._t_pos
         m = max(lim.tilt_max, abs(tg.phi_r), abs(tg.theta_r))
@@ -127,5 +152,47 @@ class Cascade:
         u_phi, u_theta, u_psi = attitude_pd(
             x, phi_r, theta_r, tg.psi_r, tg.phid_r, tg.thetad_r, self.gains, lim
         )
+        if lim.comp_att:
+            obs = self._compensator()
+            self._psi_unwrapped += wrap_pi(x[5] - self._psi_unwrapped)
+            _, a_phi, a_theta, a_psi = self._applied
+            q_phi = obs["roll"].update(x[3], a_phi)  # phi'' = L/Ix (u_phi + q_phi), eq. (4)
+            q_theta = obs["pitch"].update(x[4], a_theta)
+            q_psi = obs["yaw"].update(self._psi_unwrapped, a_psi)
+            u_phi, u_theta, u_psi = u_phi - q_phi, u_theta - q_theta, u_psi - q_psi
+            self.q_hat = (*self.q_hat[:3], q_phi, q_theta, q_psi)
         self.u = (tg.u_z, u_phi, u_theta, u_psi)
-        return mix(tg.u_z, u_phi, u_theta, u_psi, self.airframe, lim.thrust_min, lim.thrust_max)
+        omega = mix(tg.u_z, u_phi, u_theta, u_psi, self.airframe, lim.thrust_min,
+                    lim.thrust_max)  # fmt: skip
+        if lim.comp_xy or lim.comp_z or lim.comp_att:
+            self._applied = rotor_inputs(omega, self.airframe)[:4]  # what the mixer delivered
+        return omega
+
+    def _compensator(self) -> dict[str, DisturbanceObserver]:
+        """The observers, rebuilt when their settings change and restarted at rest after a
+        reset (takeoff, mode change), so no stale estimate kicks the vehicle."""
+        lim, af = self.limits, self.airframe
+        config = (lim.comp_xy, lim.comp_z, lim.comp_att, self.pos_dt, self.att_dt)
+        if config != self._observer_config:
+            self._observer_config = config
+            self._observers = {}
+            for name, f, b, dt in (
+                ("x", lim.comp_xy, G, self.pos_dt), ("y", lim.comp_xy, G, self.pos_dt),
+                ("z", lim.comp_z, 1.0 / af.mass, self.pos_dt),
+                ("roll", lim.comp_att, af.arm_length / af.Ixx, self.att_dt),
+                ("pitch", lim.comp_att, af.arm_length / af.Iyy, self.att_dt),
+                ("yaw", lim.comp_att, 1.0 / af.Izz, self.att_dt),
+            ):  # fmt: skip
+                if f > 0:
+                    self._observers[name] = DisturbanceObserver(f, b, dt)
+            self._observers_fresh = True
+        if self._observers_fresh:
+            self._observers_fresh = False
+            self._applied = (af.hover_thrust, 0.0, 0.0, 0.0) if not self._applied else self._applied
+            x = self._last_state
+            self._psi_unwrapped = x[5]
+            start = {"x": (x[0], 0.0), "y": (x[1], 0.0), "z": (x[2], 0.0), "roll": (x[3], 0.0),
+                     "pitch": (x[4], 0.0), "yaw": (x[5], 0.0)}  # fmt: skip
+            for name, o in self._observers.items():
+                o.reset(*start[name])
+        return self._observers

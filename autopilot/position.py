@@ -53,11 +53,14 @@ def tilt_references(
     ar_y: float,
     g: Gains,
     lim: Limits,
+    q_x: float = 0.0,
+    q_y: float = 0.0,
 ) -> tuple[float, float, float, float]:
     """(phi_r, theta_r, phid_r, thetad_r) from the horizontal PD of eq. (6).
 
     ``a``: measured horizontal acceleration [m/s²]; ``r``, ``vr``, ``ar``: reference position
-    [m], velocity [m/s] and acceleration [m/s²].
+    [m], velocity [m/s] and acceleration [m/s²]; ``q_x``, ``q_y``: estimated equivalent
+    disturbance [rad of world-frame tilt, x'' = g(A_x + q_x)], subtracted by the compensator.
     """
     psi = x[5]
     psid = x[11]
@@ -66,8 +69,8 @@ def tilt_references(
     cpsi, spsi = math.cos(psi), math.sin(psi)
     dde_x = a_x - ar_x
     dde_y = a_y - ar_y
-    a = -(g.x_kp * e_x + g.x_kd * de_x)  # eq. (6): theta_r at yaw 0
-    b = g.y_kp * e_y + g.y_kd * de_y  # eq. (6): phi_r at yaw 0
+    a = -(g.x_kp * e_x + g.x_kd * de_x) - q_x  # eq. (6): theta_r at yaw 0
+    b = g.y_kp * e_y + g.y_kd * de_y + q_y  # eq. (6): phi_r at yaw 0 (y'' = -g phi)
     da = -(g.x_kp * de_x + g.x_kd * dde_x)
     db = g.y_kp * de_y + g.y_kd * dde_y
     theta_r = a * cpsi - b * spsi
@@ -82,9 +85,12 @@ def tilt_references(
     return phi_r, theta_r, phid_r, thetad_r
 
 
-def collective_thrust(x, r_z: float, vr_z: float, g: Gains, lim: Limits, mass: float) -> float:
-    """u_z [N]: eq. (6) plus the optional hover feed-forward and tilt compensation."""
-    u_z = -(g.z_kp * (x[2] - r_z) + g.z_kd * (x[8] - vr_z))  # eq. (6): u_z^N
+def collective_thrust(
+    x, r_z: float, vr_z: float, g: Gains, lim: Limits, mass: float, q_z: float = 0.0
+) -> float:
+    """u_z [N]: eq. (6) plus the optional hover feed-forward and tilt compensation;
+    ``q_z`` [N] is the compensator's estimate of the equivalent disturbance, subtracted."""
+    u_z = -(g.z_kp * (x[2] - r_z) + g.z_kd * (x[8] - vr_z)) - q_z  # eq. (6): u_z^N
     if lim.hover_feedforward:
         u_z += mass * G
     if lim.tilt_compensation:

@@ -124,6 +124,8 @@ class Simulation:
         self.cascade.limits = Limits.from_params(p)
         self._n_pos = rate // p["POS_RATE_HZ"]
         self._n_att = rate // p["ATT_RATE_HZ"]
+        self.cascade.pos_dt = self._n_pos / rate
+        self.cascade.att_dt = self._n_att / rate
         self.disturbance = Disturbance(disturbance_config(p), self.plant.airframe)
 
     def step(self) -> tuple[float, ...]:

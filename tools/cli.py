@@ -35,6 +35,8 @@ def _load_params(args: argparse.Namespace) -> ParameterSet:
         values.update(read_param_file(args.params))
     if getattr(args, "disturbance", None):
         values["DIST_KIND"] = DISTURBANCES[args.disturbance]
+    if getattr(args, "compensator", False):
+        values.update({"COMP_XY": 1, "COMP_Z": 1, "COMP_ATT": 1})
     values.update(parse_assignments(getattr(args, "set", None) or []))
     return ParameterSet(values)
 
@@ -200,6 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--plot", metavar="FILE.png")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--compensator",
+        action="store_true",
+        help="turn the robust compensator on in every loop (COMP_XY, COMP_Z, COMP_ATT = 1)",
+    )
     p.add_argument("--backend", choices=["python", "numba"], default="python")
     _add_common(p)
     p.set_defaults(func=cmd_step)

@@ -26,7 +26,6 @@ asking for more than the attitude loop can follow only adds lag.
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 
 
 class DisturbanceObserver:
@@ -58,6 +57,8 @@ class DisturbanceObserver:
 
 def _discretise(f: float, dt: float):
     """ZOH discretisation of the two paths; returns (Ad, Bd, Cu, Cy, Dy)."""
+    from scipy import signal  # 1 s to import: only when an observer is switched on
+
     f2 = f * f
     A2 = np.array([[0.0, 1.0], [-f2, -2.0 * f]])
     B2 = np.array([[0.0], [1.0]])

@@ -41,3 +41,17 @@ def test_no_wall_clock_in_model_or_controllers():
                 continue
             text = f.read_text()
             assert "time.time(" not in text and "perf_counter" not in text, f
+
+
+def test_vehicle_start_does_not_import_the_slow_modules():
+    # The first HEARTBEAT must come within a second of launch: scipy.signal costs about a
+    # second to import and numba about as much, so the vehicle's start path imports neither.
+    import subprocess
+    import sys
+
+    code = ("import sys, tools.cli, tools.run, mavlink_io.vehicle, autopilot.flight; "
+            "print(sorted(m for m in ('scipy.signal', 'numba', 'matplotlib') "
+            "if m in sys.modules))")  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"

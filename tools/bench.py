@@ -332,11 +332,20 @@ def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -
             f"2. run --speedup max, default telemetry, one pymavlink client: {f_max:.1f}x "
             f"({_verdict(f_max >= 200)} 200x)"
         )
-        f_100 = measure_run("100", 60.0, state)
-        print(
-            f"   run --speedup 100: {f_100:.1f}x ({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %;"
-            " pymavlink client only)"
-        )
+        try:
+            import MAVProxy  # noqa: F401
+            import mavsdk  # noqa: F401
+        except ImportError:
+            print(
+                "   run --speedup 100 with MAVProxy and MAVSDK: not installed here "
+                "(pip install '.[test]')"
+            )
+        else:
+            f_100 = measure_run("100", 60.0, state, with_clients=True)
+            print(
+                f"   run --speedup 100 with MAVProxy and MAVSDK connected: {f_100:.1f}x "
+                f"({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %)"
+            )
         rt = measure_realtime(realtime_s, state)
         print(
             f"3. at 1x over {rt['seconds']:.0f} s: tick period mean {rt['period_mean_ms']:.3f} "

@@ -11,8 +11,9 @@ its arrival; receive work per poll is bounded (``links.MAX_DATAGRAMS_PER_POLL`` 
 Statistics are kept per wall second: tick period (mean, p99, max), lateness against the
 deadline, overruns (ticks that started more than one period late) and the speedup achieved.
 They are printed in the status line and sent as NAMED_VALUE_FLOAT (LOOP_MEAN, LOOP_P99,
-LOOP_MAX in ms, OVERRUNS, SPEEDUP, and CLOCK_ERR: simulated minus wall time since start, in
-ms, scaled by the speedup).
+LOOP_MAX in ms, OVERRUNS, SPEEDUP, ON_TIME: percent of ticks that started within 1 ms of
+their deadline, and CLOCK_ERR: simulated minus wall time since start, in ms, scaled by the
+speedup).
 """
 
 from __future__ import annotations

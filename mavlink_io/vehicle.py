@@ -43,6 +43,7 @@ LOOP_VALUES = (
     (b"OVERRUNS", "overruns"),
     (b"SPEEDUP", "speedup"),
     (b"CLOCK_ERR", "clock_err_ms"),
+    (b"ON_TIME", "within_1ms_pct"),
 )
 GCS_CHECK_TICKS = 100  # failsafe check period, physics ticks
 WALL_CAP_HZ = 50.0  # no stream goes out on a link more often than this per wall second

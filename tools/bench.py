@@ -212,6 +212,7 @@ def measure_realtime(seconds: float, state: str) -> dict[str, float]:
         "period_p99_ms": max(values.get("LOOP_P99", [0])),
         "period_max_ms": max(values.get("LOOP_MAX", [0])),
         "overruns": sum(values.get("OVERRUNS", [0])),
+        "on_time_pct": statistics.mean(values.get("ON_TIME", [0])),
         "seconds": len(values.get("LOOP_MEAN", [])),
         "cpu_pct": cpu,
     }
@@ -348,10 +349,11 @@ def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -
             )
         rt = measure_realtime(realtime_s, state)
         print(
-            f"3. at 1x over {rt['seconds']:.0f} s: tick period mean {rt['period_mean_ms']:.3f} "
-            f"ms, worst per-second p99 {rt['period_p99_ms']:.2f} ms, max "
-            f"{rt['period_max_ms']:.1f} ms, {rt['overruns']:.0f} overruns "
-            f"(ticks > 1 period late); idle CPU {rt['cpu_pct']:.1f} % of one core "
+            f"3. at 1x over {rt['seconds']:.0f} s: {rt['on_time_pct']:.2f} % of ticks start "
+            f"within 1 ms of their deadline ({_verdict(rt['on_time_pct'] >= 99.9)} 99.9 %); "
+            f"tick period mean {rt['period_mean_ms']:.3f} ms, worst per-second p99 "
+            f"{rt['period_p99_ms']:.2f} ms, max {rt['period_max_ms']:.1f} ms, "
+            f"{rt['overruns']:.0f} overruns; idle CPU {rt['cpu_pct']:.1f} % of one core "
             f"({_verdict(rt['cpu_pct'] <= 30)} 30 %)"
         )
         hb = measure_first_heartbeat(state)

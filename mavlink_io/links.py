@@ -77,7 +77,8 @@ class UdpLink:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
         if endpoint.kind == "listen":
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            # No SO_REUSEADDR: on UDP it would let a second vehicle bind the same port and
+            # take its traffic; a clash must fail loudly instead.
             self.sock.bind((endpoint.host, endpoint.port))
             self.target = None
         else:

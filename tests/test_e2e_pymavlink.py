@@ -270,3 +270,16 @@ def test_client_vanishing_mid_download_or_mid_command_leaves_nothing_stuck(vehic
     assert command(m, 400, 0) == 0  # the vanished client's arm is undone by this one
     assert command(m, 176, 1, 5) == 0
     assert v.proc.poll() is None
+
+
+def test_a_listen_port_in_use_is_a_clear_error(tmp_path):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--state-dir",
+                            str(tmp_path), "--duration", "1", "--listen",
+                            f"udp:127.0.0.1:{port}"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=30)  # fmt: skip
+    assert r.returncode == 2 and "in use" in r.stderr and "Traceback" not in r.stderr

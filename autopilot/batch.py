@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from autopilot.cascade import Reference
-from autopilot.params import ParameterSet
+from autopilot.params import GAIN_NAMES, ParameterSet
 from autopilot.simulation import disturbance_config, plant_airframe
 from sitl.airframe import Airframe, G
 from sitl.disturbance import KINDS, Disturbance
@@ -57,6 +57,8 @@ def pack(
     p = case.params
     if p["COMP_XY"] or p["COMP_Z"] or p["COMP_ATT"]:
         raise ValueError("the batch stepper has no compensator yet: use Simulation for COMP_*")
+    if p["SIM_MODEL"] != 0:
+        raise ValueError("the batch stepper flies the nonlinear model only (SIM_MODEL 0)")
     plant = plant_airframe(p, nominal)
     dist = Disturbance(disturbance_config(p), plant)
     cfg = dist.config
@@ -69,23 +71,7 @@ def pack(
     s[TARGET + 5] = nominal.hover_thrust
     q = np.zeros(N_PARAM)
     q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
-    q[GAINS : GAINS + 12] = [
-        p[n]
-        for n in (
-            "POS_X_KP",
-            "POS_X_KD",
-            "POS_Y_KP",
-            "POS_Y_KD",
-            "POS_Z_KP",
-            "POS_Z_KD",
-            "ATT_ROLL_KP",
-            "ATT_ROLL_KD",
-            "ATT_PITCH_KP",
-            "ATT_PITCH_KD",
-            "ATT_YAW_KP",
-            "ATT_YAW_KD",
-        )
-    ]
+    q[GAINS : GAINS + 12] = [p[n] for n in GAIN_NAMES]
     q[LIM : LIM + 11] = (
         p["ATT_TILT_MAX"],
         p["THR_MIN"],
@@ -323,7 +309,8 @@ def _tick(s, p, d, q, x0, xs):
     if k % int(p[RATES + 1]) == 0:
         _attitude(s, p, t)
     _disturbance(p, d, t, q)
-    # plant.Plant.step: RK4 (sitl.fast) and the ground
+    # plant.Plant.step: RK4 and the ground. sitl.fast's step would do, but its tuple round
+    # trip costs a quarter of the kernel's speed, so the four stages are written out here.
     w = s[OMEGA : OMEGA + 4]
     k_f, k_tau = p[PLANT + 6], p[PLANT + 7]
     s1, s2, s3, s4 = w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]

@@ -63,3 +63,9 @@ def test_split_runs_equal_one_run(n):
     for _ in range(n):
         b.run(DURATION / n)
     np.testing.assert_array_equal(a.states, b.states)
+
+
+@pytest.mark.parametrize("setting", [{"SIM_MODEL": 1}, {"COMP_Z": 1}])
+def test_cases_the_kernel_cannot_fly_are_refused_not_misflown(setting):
+    with pytest.raises(ValueError, match="batch stepper"):
+        BatchSimulation([Case(ParameterSet(setting), HOVER, Reference(z=10.0))], 1.0)

@@ -31,6 +31,13 @@ class Endpoint:
         return f"udp:{self.host}:{self.port}"
 
 
+def free_udp_port() -> int:
+    """A UDP port on loopback that nothing is bound to right now (for tests and tools)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def parse_endpoint(text: str, kind: str, allow_remote: bool = False) -> Endpoint:
     """``udp:HOST:PORT`` (or ``HOST:PORT``). Non-loopback hosts need ``allow_remote``."""
     body = text[4:] if text.startswith("udp:") else text

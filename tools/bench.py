@@ -26,6 +26,8 @@ from pathlib import Path
 
 from autopilot.experiment import hover_state
 from autopilot.simulation import Simulation
+from mavlink_io.links import free_udp_port
+from tools.selftest import start_vehicle
 
 TARGET_HEADLESS = 1000.0  # x real time (time issue; the foundation issue asked for 100)
 
@@ -87,28 +89,6 @@ def measure_batch(n: int, sim_seconds: float) -> float:
     return best
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _vehicle(port: int, state: str, *extra: str) -> subprocess.Popen:
-    cmd = [
-        sys.executable,
-        "-m",
-        "tools.cli",
-        "run",
-        "--out",
-        f"udp:127.0.0.1:{port}",
-        "--state-dir",
-        state,
-        "--quiet",
-        *extra,
-    ]
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
 def _client(port: int):
     from pymavlink import mavutil
 
@@ -135,7 +115,7 @@ def _other_clients(state: str) -> tuple[list[str], list[subprocess.Popen]]:
     import shutil
 
     mavproxy = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
-    ports = [_free_port(), _free_port()]
+    ports = [free_udp_port(), free_udp_port()]
     procs = [
         subprocess.Popen(
             [sys.executable, mavproxy, f"--master=udpin:127.0.0.1:{ports[0]}", "--nowait"],
@@ -157,10 +137,10 @@ def _other_clients(state: str) -> tuple[list[str], list[subprocess.Popen]]:
 def measure_run(speedup: str, sim_seconds: float, state: str, with_clients: bool = False) -> float:
     """Simulated seconds per wall second seen by a pymavlink client receiving telemetry;
     ``with_clients`` also connects MAVProxy and MAVSDK on links of their own."""
-    port = _free_port()
+    port = free_udp_port()
     m = _client(port)
     extra, others = _other_clients(state) if with_clients else ([], [])
-    proc = _vehicle(port, state, "--speedup", speedup, *extra)
+    proc = start_vehicle(Path(state), port, "--speedup", speedup, *extra)
     try:
         if with_clients:
             time.sleep(3.0)  # let MAVProxy download parameters and MAVSDK connect
@@ -191,9 +171,9 @@ def measure_realtime(seconds: float, state: str) -> dict[str, float]:
     """The vehicle's own loop statistics at 1x, from its NAMED_VALUE_FLOAT reports."""
     from mavlink_io.server import LoopStats  # noqa: F401  (the figures' definitions)
 
-    port = _free_port()
+    port = free_udp_port()
     m = _client(port)
-    proc = _vehicle(port, state)
+    proc = start_vehicle(Path(state), port)
     values: dict[str, list[float]] = {}
     try:
         m.wait_heartbeat(timeout=10)
@@ -219,8 +199,8 @@ def measure_realtime(seconds: float, state: str) -> dict[str, float]:
 
 
 def _cpu_of_idle_vehicle(state: str, seconds: float = 5.0) -> float:
-    port = _free_port()
-    proc = _vehicle(port, state)
+    port = free_udp_port()
+    proc = start_vehicle(Path(state), port)
     time.sleep(1.0)
     t0 = _proc_cpu(proc.pid)
     w0 = time.monotonic()
@@ -247,7 +227,7 @@ def measure_first_heartbeat(state: str, runs: int = 5) -> list[float]:
         sock.settimeout(10)
         parser = mavlink.MAVLink(None)
         t0 = time.monotonic()
-        proc = _vehicle(sock.getsockname()[1], state)
+        proc = start_vehicle(Path(state), sock.getsockname()[1])
         try:
             while True:
                 data, _ = sock.recvfrom(4096)
@@ -265,9 +245,9 @@ def measure_params(state: str, sets: int = 200) -> tuple[float, list[float]]:
     """(seconds to receive every PARAM_VALUE, PARAM_SET round trips in seconds)."""
     from autopilot.params import PARAMS
 
-    port = _free_port()
+    port = free_udp_port()
     m = _client(port)
-    proc = _vehicle(port, state)
+    proc = start_vehicle(Path(state), port)
     try:
         m.wait_heartbeat(timeout=10)
         time.sleep(0.5)

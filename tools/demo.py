@@ -9,7 +9,6 @@ beside those of the offline ``quad-sitl step`` for the same step, then the vehic
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import tempfile
@@ -20,6 +19,7 @@ import numpy as np
 
 from autopilot.experiment import fly_step
 from autopilot.metrics import StepMetrics, step_metrics
+from mavlink_io.links import free_udp_port
 
 HOVER_ALT = 5.0  # m
 STREAM_HZ = 50.0
@@ -33,12 +33,6 @@ class GroundStep:
     ref: float
     metrics: StepMetrics
     offline: StepMetrics
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class GroundStation:

@@ -32,14 +32,9 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from autopilot.params import read_param_file
+from mavlink_io.links import free_udp_port
 
 M = mavlink
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def start_vehicle(state: Path, port: int, *extra: str) -> subprocess.Popen:
@@ -142,7 +137,7 @@ def _loop_values(m, into: dict[str, list[float]]) -> None:
 
 
 def fuzz(state: Path, n: int = 100_000, seed: int = 2026) -> dict:
-    port, target = free_port(), free_port()
+    port, target = free_udp_port(), free_udp_port()
     proc = start_vehicle(state, port, "--listen", f"udp:127.0.0.1:{target}")
     try:
         m = connect(port)
@@ -177,8 +172,8 @@ def fuzz(state: Path, n: int = 100_000, seed: int = 2026) -> dict:
 
 
 def flood(state: Path, seconds: float = 5.0, rate: float = 10_000.0) -> dict:
-    ports = [free_port() for _ in range(3)]
-    flood_port = free_port()
+    ports = [free_udp_port() for _ in range(3)]
+    flood_port = free_udp_port()
     proc = start_vehicle(
         state,
         ports[0],
@@ -249,7 +244,7 @@ def kills(state: Path, rounds: int = 8, seed: int = 1) -> dict:
     file = state / "quad-sitl-sys1.parm"
     value, intact, lost = 20.0, 0, []
     for _ in range(rounds):
-        port = free_port()
+        port = free_udp_port()
         proc = start_vehicle(state, port)
         m = connect(port)
         acked, sent = [], []
@@ -265,7 +260,7 @@ def kills(state: Path, rounds: int = 8, seed: int = 1) -> dict:
         proc.wait(10)
         m.close()
         saved = read_param_file(file)["POS_Z_KP"]  # raises if the file does not parse
-        port = free_port()
+        port = free_udp_port()
         proc = start_vehicle(state, port)
         try:
             m = connect(port)
@@ -289,7 +284,7 @@ def forgeries(state: Path, n: int = 20) -> dict:
     keyfile = state / "selftest.key"
     keyfile.write_text("selftest-passphrase\n")
     key = key_from_passphrase("selftest-passphrase")
-    port, listen = free_port(), free_port()
+    port, listen = free_udp_port(), free_udp_port()
     proc = start_vehicle(
         state, port, "--signing-key", str(keyfile), "--listen", f"udp:127.0.0.1:{listen}"
     )

@@ -86,14 +86,12 @@ def connect(port: int, timeout: float = 10.0):
 
 
 def command(m, cmd: int, *params: float, timeout: float = 3.0):
-    p = list(params) + [0.0] * (7 - len(params))
-    m.mav.command_long_send(m.target_system, 1, cmd, 0, *p)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        ack = m.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
-        if ack is not None and ack.command == cmd:
-            return ack.result
-    raise AssertionError(f"no COMMAND_ACK for {cmd}")
+    """The result of COMMAND_LONG ``cmd``; fails the test when no ack comes."""
+    from tools.selftest import ack
+
+    result = ack(m, cmd, *params, timeout=timeout)
+    assert result is not None, f"no COMMAND_ACK for {cmd}"
+    return result
 
 
 def wait_for(m, kind: str, predicate, timeout: float):

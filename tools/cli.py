@@ -151,6 +151,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return run_bench(args.duration, args.backend, args.realtime_seconds)
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    from tools.tune import report, tune
+
+    base = _load_params(args).changed()
+    result = tune(args.axis, args.settling, args.overshoot, base,
+                  max_evaluations=args.evaluations)  # fmt: skip
+    print(report(result, args.settling, args.overshoot, base))
+    return 0
+
+
 def cmd_selftest(args: argparse.Namespace) -> int:
     from tools.selftest import run_selftest
 
@@ -227,6 +237,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG.tlog")
     p.add_argument("--out", metavar="FILE.png", help="default: LOG.png beside the log")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("tune", help="PD gains for a position axis that meet a specification")
+    p.add_argument("--axis", required=True, choices=["x", "y", "z"])
+    p.add_argument("--settling", type=float, required=True, metavar="S", help="2 %% settling, s")
+    p.add_argument("--overshoot", type=float, required=True, metavar="P", help="percent")
+    p.add_argument("--disturbance", choices=list(DISTURBANCES))
+    p.add_argument("--evaluations", type=int, default=60, help="optimiser budget (default 60)")
+    _add_common(p)
+    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("selftest", help="reliability figures: fuzz, flood, kill -9, signing")
     p.set_defaults(func=cmd_selftest)

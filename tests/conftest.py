@@ -16,6 +16,18 @@ from mavlink_io.links import free_udp_port
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def run_cli(*args: str, timeout: float = 300, cwd: Path | None = None, env=None):
+    """``quad-sitl ARGS`` as a user runs it, from the repository unless ``cwd`` says."""
+    return subprocess.run(
+        [sys.executable, "-m", "tools.cli", *args],
+        cwd=cwd or ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
 class VehicleProcess:
     """``quad-sitl run`` as a child process, sending to ``port`` on loopback."""
 

@@ -1,19 +1,10 @@
 """The command line, run as a user runs it."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
-
-def run(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "tools.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+from tests.conftest import run_cli as run
 
 
 def test_step_json_has_the_documented_fields():

@@ -1,25 +1,25 @@
 """``quad-sitl demo``: the paper's steps over MAVLink match the offline steps."""
 
+import os
 import re
-import subprocess
-import sys
 
 import pytest
 
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_cli
 
 pytestmark = pytest.mark.slow
 
 
 def test_demo_flies_the_steps_and_matches_offline(tmp_path):
     png = tmp_path / "demo.png"
-    r = subprocess.run(
-        [sys.executable, "-m", "tools.cli", "demo", "--step-duration", "4", "--plot", str(png)],
+    r = run_cli(
+        "demo",
+        "--step-duration",
+        "4",
+        "--plot",
+        str(png),
         cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={"PYTHONPATH": str(ROOT), **__import__("os").environ},
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     assert r.returncode == 0, r.stdout + r.stderr
     rows = {}

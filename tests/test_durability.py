@@ -1,13 +1,10 @@
 """Nothing acknowledged is lost: kill -9 while setting parameters; corrupt files at start."""
 
-import subprocess
-import sys
-
 import pytest
 
 from autopilot.params import read_param_file
 from mavlink_io.params_proto import ParamStore
-from tests.conftest import ROOT, free_udp_port
+from tests.conftest import free_udp_port, run_cli
 
 
 def test_corrupt_file_falls_back_to_backup_then_defaults(tmp_path):
@@ -30,23 +27,15 @@ def test_corrupt_file_falls_back_to_backup_then_defaults(tmp_path):
 @pytest.mark.slow
 def test_corrupt_file_at_start_is_reported(tmp_path):
     (tmp_path / "quad-sitl-sys1.parm").write_text("POS_X_KP not-a-number\n")
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tools.cli",
-            "run",
-            "--state-dir",
-            str(tmp_path),
-            "--duration",
-            "0.5",
-            "--quiet",
-            "--out",
-            f"udp:127.0.0.1:{free_udp_port()}",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
+    r = run_cli(
+        "run",
+        "--state-dir",
+        str(tmp_path),
+        "--duration",
+        "0.5",
+        "--quiet",
+        "--out",
+        f"udp:127.0.0.1:{free_udp_port()}",
         timeout=30,
     )
     assert r.returncode == 0

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from tests.conftest import ROOT, command, connect, free_udp_port, wait_for
+from tests.conftest import command, connect, free_udp_port, run_cli, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -108,23 +108,15 @@ def test_two_instances_share_a_ground_station_port(vehicle, tmp_path):
 
 
 def test_instance_defaults_are_printed(tmp_path):
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tools.cli",
-            "run",
-            "--instance",
-            "3",
-            "--duration",
-            "0.2",
-            "--state-dir",
-            str(tmp_path),
-            "--quiet",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
+    r = run_cli(
+        "run",
+        "--instance",
+        "3",
+        "--duration",
+        "0.2",
+        "--state-dir",
+        str(tmp_path),
+        "--quiet",
         timeout=30,
     )
     assert r.returncode == 0, r.stderr
@@ -143,23 +135,7 @@ def test_instance_defaults_are_printed(tmp_path):
     ],
 )
 def test_run_user_errors(tmp_path, args, message):
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tools.cli",
-            "run",
-            "--state-dir",
-            str(tmp_path),
-            "--duration",
-            "1",
-            *args,
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
+    r = run_cli("run", "--state-dir", str(tmp_path), "--duration", "1", *args, timeout=30)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
 
 
@@ -186,27 +162,9 @@ def test_tlog_is_readable_by_mavlogdump_and_plots(vehicle, tmp_path):
         text=True,
         timeout=60,
     )
-    if dump.returncode != 0:  # older pymavlink: the script is installed, not a module
-        dump = subprocess.run(
-            [
-                sys.executable.replace("python", "mavlogdump.py"),
-                "--types",
-                "COMMAND_LONG,LOCAL_POSITION_NED",
-                str(log),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
     assert "COMMAND_LONG" in dump.stdout and "LOCAL_POSITION_NED" in dump.stdout
     png = tmp_path / "plot.png"
-    r = subprocess.run(
-        [sys.executable, "-m", "tools.cli", "plot", str(log), "--out", str(png)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = run_cli("plot", str(log), "--out", str(png), timeout=120)
     assert r.returncode == 0, r.stderr
     assert png.read_bytes()[:4] == b"\x89PNG"
 
@@ -278,8 +236,14 @@ def test_a_listen_port_in_use_is_a_clear_error(tmp_path):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
         taken.bind(("127.0.0.1", 0))
         port = taken.getsockname()[1]
-        r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--state-dir",
-                            str(tmp_path), "--duration", "1", "--listen",
-                            f"udp:127.0.0.1:{port}"], cwd=ROOT, capture_output=True, text=True,
-                           timeout=30)  # fmt: skip
+        r = run_cli(
+            "run",
+            "--state-dir",
+            str(tmp_path),
+            "--duration",
+            "1",
+            "--listen",
+            f"udp:127.0.0.1:{port}",
+            timeout=30,
+        )
     assert r.returncode == 2 and "in use" in r.stderr and "Traceback" not in r.stderr

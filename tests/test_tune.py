@@ -1,13 +1,11 @@
 """``quad-sitl tune``: robust gains that meet the specification, ready to load."""
 
 import math
-import subprocess
-import sys
 
 import pytest
 
 from autopilot.params import read_param_file
-from tests.conftest import ROOT
+from tests.conftest import run_cli
 from tools.tune import _cases, tune
 
 
@@ -25,9 +23,9 @@ def test_tune_meets_a_reachable_specification_in_every_case():
 
 
 def test_tune_prints_loadable_parameter_lines(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "tools.cli", "tune", "--axis", "z", "--settling",
-                        "1.5", "--overshoot", "3", "--evaluations", "30"], cwd=ROOT,
-                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    r = run_cli(
+        "tune", "--axis", "z", "--settling", "1.5", "--overshoot", "3", "--evaluations", "30"
+    )
     assert r.returncode == 0, r.stderr
     f = tmp_path / "tuned.parm"
     f.write_text("\n".join(line for line in r.stdout.splitlines() if line.startswith("POS_Z")))

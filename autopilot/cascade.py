@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from autopilot.attitude import attitude_pd, wrap_pi
+from autopilot.attitude import attitude_pd
 from autopilot.compensator import DisturbanceObserver
 from autopilot.gains import Gains, Limits
 from autopilot.mixer import mix
@@ -70,8 +70,8 @@ class Cascade:
         self._observers: dict[str, DisturbanceObserver] = {}
         self._observer_config: tuple | None = None
         self._observers_fresh = True
-        self._psi_unwrapped = 0.0
         self.q_hat = (0.0,) * 6  # the compensator's estimates, x y z roll pitch yaw
+        self._u_then = (0.0, 0.0, 0.0)  # x, y, z observer inputs at the last position tick
 
     def reset(
         self, x: float, y: float, z: float, vx: float = 0.0, vy: float = 0.0, vz: float = 0.0
@@ -111,21 +111,24 @@ class Cascade:
             sz.reset(ref.z)
             sx.reset(ref.x)
             sy.reset(ref.y)
-        q_x = q_y = q_z = 0.0
+        q_x = q_y = q_z = dq_x = dq_y = 0.0
         if lim.comp_xy or lim.comp_z or lim.comp_att:
             obs = self._compensator()
+            # x, y: the tilt (x'' = g(A_x + q_x), eq. 4) is measured, so its mean over the
+            # interval is that of both ends; z: the vertical part of the applied thrust.
+            u_now = (a_x / G, a_y / G, self._applied[0] * math.cos(x[3]) * math.cos(x[4])
+                     - self.airframe.mass * G)  # fmt: skip
+            u_mean = [0.5 * (a + b) for a, b in zip(self._u_then, u_now, strict=True)]
+            self._u_then = u_now
             if lim.comp_xy:
-                q_x = obs["x"].update(x[0], a_x / G)  # x'' = g(A_x + q_x), eq. (4)
-                q_y = obs["y"].update(x[1], a_y / G)
+                q_x, dq_x = obs["x"].update(x[6], u_mean[0])
+                q_y, dq_y = obs["y"].update(x[7], u_mean[1])
             if lim.comp_z:
-                u_vert = self._applied[0] * math.cos(x[3]) * math.cos(x[4]) - (
-                    self.airframe.mass * G
-                )  # fmt: skip
-                q_z = obs["z"].update(x[2], u_vert)  # z'' = (u + q_z)/m
+                q_z, _ = obs["z"].update(x[8], u_mean[2])  # z'' = (u + q_z)/m
             self.q_hat = (q_x, q_y, q_z, *self.q_hat[3:])
         if ref.horizontal:
             phi_r, theta_r, phid_r, thetad_r = tilt_references(
-                x, a_x, a_y, sx.r, sy.r, sx.v, sy.v, sx.a, sy.a, g, lim, q_x, q_y
+                x, a_x, a_y, sx.r, sy.r, sx.v, sy.v, sx.a, sy.a, g, lim, q_x, q_y, dq_x, dq_y
             )
         else:
             # Released: the paper's attitude step; the horizontal shapers wait where the
@@ -154,11 +157,10 @@ class Cascade:
         )
         if lim.comp_att:
             obs = self._compensator()
-            self._psi_unwrapped += wrap_pi(x[5] - self._psi_unwrapped)
             _, a_phi, a_theta, a_psi = self._applied
-            q_phi = obs["roll"].update(x[3], a_phi)  # phi'' = L/Ix (u_phi + q_phi), eq. (4)
-            q_theta = obs["pitch"].update(x[4], a_theta)
-            q_psi = obs["yaw"].update(self._psi_unwrapped, a_psi)
+            q_phi, _ = obs["roll"].update(x[9], a_phi)  # phi'' = L/Ix (u_phi + q_phi), eq. (4)
+            q_theta, _ = obs["pitch"].update(x[10], a_theta)
+            q_psi, _ = obs["yaw"].update(x[11], a_psi)
             u_phi, u_theta, u_psi = u_phi - q_phi, u_theta - q_theta, u_psi - q_psi
             self.q_hat = (*self.q_hat[:3], q_phi, q_theta, q_psi)
         self.u = (tg.u_z, u_phi, u_theta, u_psi)
@@ -190,9 +192,11 @@ class Cascade:
             self._observers_fresh = False
             self._applied = (af.hover_thrust, 0.0, 0.0, 0.0) if not self._applied else self._applied
             x = self._last_state
-            self._psi_unwrapped = x[5]
-            start = {"x": (x[0], 0.0), "y": (x[1], 0.0), "z": (x[2], 0.0), "roll": (x[3], 0.0),
-                     "pitch": (x[4], 0.0), "yaw": (x[5], 0.0)}  # fmt: skip
+            # at the measured rates, with zero estimates
+            start = {"x": x[6], "y": x[7], "z": x[8], "roll": x[9], "pitch": x[10], "yaw": x[11]}
             for name, o in self._observers.items():
-                o.reset(*start[name])
+                o.reset(start[name])
+            a_x, a_y = hover_acceleration(x)
+            self._u_then = (a_x / G, a_y / G, self._applied[0] * math.cos(x[3]) * math.cos(x[4])
+                            - af.mass * G)  # fmt: skip
         return self._observers

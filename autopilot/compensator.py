@@ -2,76 +2,93 @@
 
 Per channel, after Liu, Li & Zuo (2016), the paper's reference [15]: with the channel written
 as y'' = b(u + q) (eq. 4, b known nominally), the equivalent disturbance is estimated through
-F(s) = f²/(s+f)² from the measured output and the applied input,
+F(s) = f²/(s+f)² from the measured output and the applied input, and subtracted from u.
 
-    q_hat = F(s)·(s²/b)·y - F(s)·u,
+*Measured output.* The observer takes the output's rate v = y' (velocity, or the gyro's
+angular rate), which every flight controller measures. Over each loop interval T the
+equivalent disturbance is known exactly from the increment of the rate and the mean input,
+q_k = (v_k - v_(k-1))/(b·T) - mean(u), and the estimate is F applied to that signal:
 
-and subtracted from the control input. F(s)·s² = f² - f²(2fs + f²)/(s+f)² is proper, so the
-output is never differentiated.
+    q_hat = F(s)·((s/b)·v - u).
 
-*Discretisation.* Both paths are one two-input state-space system, discretised by zero-order
-hold at the loop's own rate (``scipy.signal.cont2discrete``). The u path, F(s), is strictly
-proper, so its discrete form has no direct feedthrough: q_hat at tick k depends on u up to
-tick k-1 only. The control computed at tick k therefore never depends on itself, and there is
-no algebraic loop. The y path has a direct term f²/b, which is fine: y is measured.
+Nothing is differentiated numerically beyond that exact increment, which F then filters. A
+first version fed the position through F(s)·s²; its direct term f²/b met the staircase of
+the sampled position, and the sawtooth reached the tilt-rate references as several rad/s of
+noise.
 
-*What limits f.* The sample rate: f·T must stay well below 1 for the discrete observer to
-behave like F (f ≲ 0.2/T: 50 rad/s at the 250 Hz position loop, 100 rad/s at the 500 Hz
-attitude loop). Noise: the y path amplifies measurement noise by up to f²/b at high
-frequency (the simulation has none; a real vehicle does). For the position channels, the
-inner attitude loop's bandwidth: the compensation acts through the attitude reference, so
-asking for more than the attitude loop can follow only adds lag.
+*Rate of the estimate.* The x and y channels act through the attitude loop, whose D term needs
+the rate of its reference (attitude.py); without it the compensation passes through the
+attitude loop's slow pole (-3.3 rad/s on Table I) and does nothing. It comes from the same
+filter state, q_hat' = F(s)·s·q, with no numerical difference.
+
+*Discretisation.* F is realised as 1/(s+f)² scaled by f² and discretised exactly by zero-order
+hold at the loop's own rate, over the interval that just ended (closed form in
+``zoh_double_pole``; ``tests/test_compensator.py`` checks it against
+``scipy.signal.cont2discrete``). The estimate at tick k uses the inputs applied up to tick k
+and the rates measured up to tick k, never the control computed at tick k, which acts only
+from then on: there is no algebraic loop.
+
+*What limits f.* The sample rate: f·T must stay well below 1 for the discrete observer to act
+like F (f ≲ 0.2/T: 50 rad/s at the 250 Hz position loop, 100 rad/s at the 500 Hz attitude
+loop). Noise: the estimate's gain on noise in v rises to about f/(b·T) at the sample rate, and
+its rate's f times that (the simulation has none; a real vehicle does). For x and y, the
+vehicle's authority: to cancel q_x the vehicle must tilt by -q_x, and the paper's random
+disturbance asks for a new tilt of up to ±0.25 rad every 0.1 s. With the 30° tilt limit, and
+the torque left to the mixer at hover, a tilt change of 0.5 rad takes about 0.14 s on the
+default airframe, so asking for f much above 10 rad/s on x and y saturates the attitude loop,
+and it limit-cycles (measured at f = 25).
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
 
 class DisturbanceObserver:
-    """One channel: ``update(y, u_prev)`` returns q_hat in the units of the channel's input."""
+    """One channel y'' = b(u + q). ``update(v, u)`` returns (q_hat, q_hat'): the estimate in the
+    units of u, and its rate in units of u per second.
+
+    ``v`` is the rate y' measured now, ``u`` the mean input over the interval since the last
+    call (the held input, or the mean of a measured one at both ends).
+    """
 
     def __init__(self, f: float, b: float, dt: float) -> None:
         if not (f > 0 and b != 0 and dt > 0):
             raise ValueError("observer needs f > 0, b != 0 and dt > 0")
         self.f, self.b, self.dt = f, b, dt
-        # Two state pairs, one per path, each a realisation of 1/(s+f)² (see _discretise).
-        self._Ad, self._Bd, self._Cu, self._Cy, self._Dy = _discretise(f, dt)
-        self.x = np.zeros(4)  # [x_y1, x_y2, x_u1, x_u2]
+        self.ad, self.bd = zoh_double_pole(f, dt)
+        self.v = 0.0  # rate at the last call
+        self.x = (0.0, 0.0)  # state (x1, x1') of 1/(s+f)² driven by the interval's q
 
-    def reset(self, y: float, u: float) -> None:
-        """Start at rest with the output at ``y`` and the input at ``u``."""
-        # steady state of F: x1 = v/f², x2 = 0 for both paths
-        # At rest both paths are in steady state: x1 = input/f², x2 = 0. F·s² of a constant is
-        # 0 and F of a constant u is u, so q_hat starts at -u (y'' = 0 = b(u + q)).
+    def reset(self, v: float, q: float = 0.0) -> None:
+        """Start at rest at the rate ``v``, with the estimate at ``q``."""
+        self.v = v
+        self.x = (q / (self.f * self.f), 0.0)
+
+    def update(self, v: float, u: float) -> tuple[float, float]:
+        """(q_hat, q_hat') at the end of an interval over which the rate went from its last
+        value to ``v`` and the mean input was ``u``."""
+        # The equivalent disturbance over the interval, exactly: y'' = b(u + q) integrated.
+        q = (v - self.v) / (self.b * self.dt) - u
+        self.v = v
+        (a11, a12), (a21, a22) = self.ad
+        b1, b2 = self.bd
+        x1, x2 = self.x
+        x1, x2 = a11 * x1 + a12 * x2 + b1 * q, a21 * x1 + a22 * x2 + b2 * q
+        self.x = (x1, x2)
         f2 = self.f * self.f
-        self.x = np.array([y / f2, 0.0, u / f2, 0.0])
-
-    def update(self, y: float, u_prev: float) -> float:
-        """q_hat for the output ``y`` measured now and the input applied since the last tick."""
-        x = self.x
-        q = (self._Dy * y + self._Cy @ x[:2]) / self.b - self._Cu @ x[2:]
-        self.x = self._Ad @ x + self._Bd @ np.array([y, u_prev])
-        return float(q)
+        return f2 * x1, f2 * x2  # F·q and F·s·q
 
 
-def _discretise(f: float, dt: float):
-    """ZOH discretisation of the two paths; returns (Ad, Bd, Cu, Cy, Dy)."""
-    from scipy import signal  # 1 s to import: only when an observer is switched on
+def zoh_double_pole(
+    f: float, dt: float
+) -> tuple[tuple[tuple[float, float], tuple[float, float]], tuple[float, float]]:
+    """Exact zero-order-hold discretisation (Ad, Bd) of x'' + 2f·x' + f²·x = w, state (x, x').
 
-    f2 = f * f
-    A2 = np.array([[0.0, 1.0], [-f2, -2.0 * f]])
-    B2 = np.array([[0.0], [1.0]])
-    # u path: F(s) = f²/(s+f)²: C = [f², 0], D = 0.
-    Cu = np.array([[f2, 0.0]])
-    # y path: F(s)s² = f² - f²(2f s + f²)/(s+f)²: with state of 1/(s+f)² driven by y,
-    # C = [-f⁴, -2f³], D = f².
-    Cy = np.array([[-f2 * f2, -2.0 * f2 * f]])
-    Ad2, Bd2, _, _, _ = signal.cont2discrete((A2, B2, Cu, np.zeros((1, 1))), dt, method="zoh")
-    Ad = np.zeros((4, 4))
-    Ad[:2, :2] = Ad2
-    Ad[2:, 2:] = Ad2
-    Bd = np.zeros((4, 2))
-    Bd[:2, 0] = Bd2[:, 0]
-    Bd[2:, 1] = Bd2[:, 0]
-    return Ad, Bd, Cu[0], Cy[0], f2
+    With A = [[0, 1], [-f², -2f]], e^(AT) = e^(-fT)·[[1 + fT, T], [-f²T, 1 - fT]] and
+    Bd = ∫₀ᵀ e^(Aτ)·[0, 1]ᵀ dτ = [(1 - e^(-fT)(1 + fT))/f², T·e^(-fT)].
+    """
+    e = math.exp(-f * dt)
+    ad = ((e * (1.0 + f * dt), e * dt), (-e * f * f * dt, e * (1.0 - f * dt)))
+    bd = ((1.0 - e * (1.0 + f * dt)) / (f * f), dt * e)
+    return ad, bd

@@ -118,7 +118,7 @@ _SETTINGS = [
     _p("THR_MAX", 0.95, "", 0.3, 1.0, "collective thrust ceiling, fraction of maximum thrust"),
     # Robust compensator: disturbance observers (autopilot/compensator.py), per loop.
     _p("COMP_XY", 0, "", 0, 1, "1: compensate the x and y position loops", int),
-    _p("COMP_XY_F", 25.0, "rad/s", 0.5, 200.0, "x, y observer bandwidth f"),
+    _p("COMP_XY_F", 10.0, "rad/s", 0.5, 200.0, "x, y observer bandwidth f"),
     _p("COMP_Z", 0, "", 0, 1, "1: compensate the altitude loop", int),
     _p("COMP_Z_F", 25.0, "rad/s", 0.5, 200.0, "z observer bandwidth f"),
     _p("COMP_ATT", 0, "", 0, 1, "1: compensate the roll, pitch and yaw loops", int),

@@ -55,24 +55,27 @@ def tilt_references(
     lim: Limits,
     q_x: float = 0.0,
     q_y: float = 0.0,
+    dq_x: float = 0.0,
+    dq_y: float = 0.0,
 ) -> tuple[float, float, float, float]:
     """(phi_r, theta_r, phid_r, thetad_r) from the horizontal PD of eq. (6).
 
     ``a``: measured horizontal acceleration [m/s²]; ``r``, ``vr``, ``ar``: reference position
     [m], velocity [m/s] and acceleration [m/s²]; ``q_x``, ``q_y``: estimated equivalent
-    disturbance [rad of world-frame tilt, x'' = g(A_x + q_x)], subtracted by the compensator.
+    disturbance [rad of world-frame tilt, x'' = g(A_x + q_x)], subtracted by the compensator,
+    and ``dq_x``, ``dq_y`` its rate [rad/s], which the reference rates need.
     """
     psi = x[5]
     psid = x[11]
     e_x, e_y = x[0] - r_x, x[1] - r_y
     de_x, de_y = x[6] - vr_x, x[7] - vr_y
     cpsi, spsi = math.cos(psi), math.sin(psi)
-    dde_x = a_x - ar_x
-    dde_y = a_y - ar_y
+    dde_x = a_x + G * q_x - ar_x  # x'' = g(A_x + q_x): the estimate completes the model
+    dde_y = a_y + G * q_y - ar_y
     a = -(g.x_kp * e_x + g.x_kd * de_x) - q_x  # eq. (6): theta_r at yaw 0
     b = g.y_kp * e_y + g.y_kd * de_y + q_y  # eq. (6): phi_r at yaw 0 (y'' = -g phi)
-    da = -(g.x_kp * de_x + g.x_kd * dde_x)
-    db = g.y_kp * de_y + g.y_kd * dde_y
+    da = -(g.x_kp * de_x + g.x_kd * dde_x) - dq_x
+    db = g.y_kp * de_y + g.y_kd * dde_y + dq_y
     theta_r = a * cpsi - b * spsi
     phi_r = a * spsi + b * cpsi
     thetad_r = da * cpsi - db * spsi - phi_r * psid

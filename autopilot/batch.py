@@ -10,7 +10,7 @@ order, and ``tests/test_batch.py`` holds it to the reference case by case.
 
 Vehicles fly the horizontal position loop (position references, no attitude steps), armed,
 with the disturbance table precomputed from ``sitl.disturbance.Disturbance`` so the random
-sequence is the reference's.
+sequence is the reference's. The robust compensator (``compensator.py``, COMP_*) is here too.
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ import numba
 import numpy as np
 
 from autopilot.cascade import Reference
+from autopilot.compensator import DisturbanceObserver
 from autopilot.params import GAIN_NAMES, ParameterSet
+from autopilot.position import hover_acceleration
 from autopilot.simulation import disturbance_config, plant_airframe
 from sitl.airframe import Airframe, G
 from sitl.disturbance import KINDS, Disturbance
@@ -33,12 +35,16 @@ _accel = numba.njit(cache=True)(nonlinear_accel)
 TWO_PI = 2.0 * math.pi
 
 # State columns: plant state, clipped rotor speeds, 3 shapers x (r, v, a, r_s, v_s),
-# attitude target (phi_r, theta_r, psi_r, phid_r, thetad_r, u_z), t_pos, has_t_pos, tick.
+# attitude target (phi_r, theta_r, psi_r, phid_r, thetad_r, u_z), t_pos, has_t_pos, tick,
+# then the compensator: 6 observers x (v_prev, x1, x1') in the order x y z roll pitch yaw, the
+# x, y, z observer inputs at the last position tick, and the virtual inputs last applied.
 X, OMEGA, SHAPER, TARGET, T_POS, HAS_T_POS, TICK = 0, 12, 16, 31, 37, 38, 39
-N_STATE = 40
-# Parameter columns.
-(REF, GAINS, LIM, NOMINAL, PLANT, RATES, DIST) = (0, 4, 16, 27, 31, 40, 43)
-N_PARAM = 53
+OBS, U_THEN, APPLIED = 40, 58, 61
+N_STATE = 65
+# Parameter columns; COMP holds (on, b, f², a11, a12, a21, a22, b1, b2) per observer.
+(REF, GAINS, LIM, NOMINAL, PLANT, RATES, DIST, COMP) = (0, 4, 16, 27, 31, 40, 43, 53)
+N_COMP = 9
+N_PARAM = COMP + 6 * N_COMP
 
 
 @dataclass
@@ -55,8 +61,6 @@ def pack(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(state row, parameter row, disturbance table) of one case."""
     p = case.params
-    if p["COMP_XY"] or p["COMP_Z"] or p["COMP_ATT"]:
-        raise ValueError("the batch stepper has no compensator yet: use Simulation for COMP_*")
     if p["SIM_MODEL"] != 0:
         raise ValueError("the batch stepper flies the nonlinear model only (SIM_MODEL 0)")
     plant = plant_airframe(p, nominal)
@@ -69,6 +73,14 @@ def pack(
         s[SHAPER + 5 * i + 0] = case.state[i]
         s[SHAPER + 5 * i + 3] = case.state[i]
     s[TARGET + 5] = nominal.hover_thrust
+    # Cascade._compensator's first call, at tick 0: observers at rest at the measured rates.
+    x0 = case.state
+    s[APPLIED : APPLIED + 4] = (nominal.hover_thrust, 0.0, 0.0, 0.0)
+    for j in range(6):
+        s[OBS + 3 * j] = x0[6 + j]
+    a_x, a_y = hover_acceleration(x0)
+    tilt = math.cos(x0[3]) * math.cos(x0[4])
+    s[U_THEN : U_THEN + 3] = (a_x / G, a_y / G, nominal.hover_thrust * tilt - nominal.mass * G)
     q = np.zeros(N_PARAM)
     q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
     q[GAINS : GAINS + 12] = [p[n] for n in GAIN_NAMES]
@@ -107,6 +119,32 @@ def pack(
         cfg.rate_hz,
         cfg.freq_hz,
     )
+    pos_dt = (rate // p["POS_RATE_HZ"]) / rate
+    att_dt = (rate // p["ATT_RATE_HZ"]) / rate
+    n = nominal
+    for j, (f, b, dt) in enumerate(
+        (
+            (p["COMP_XY_F"] if p["COMP_XY"] else 0.0, G, pos_dt),
+            (p["COMP_XY_F"] if p["COMP_XY"] else 0.0, G, pos_dt),
+            (p["COMP_Z_F"] if p["COMP_Z"] else 0.0, 1.0 / n.mass, pos_dt),
+            (p["COMP_ATT_F"] if p["COMP_ATT"] else 0.0, n.arm_length / n.Ixx, att_dt),
+            (p["COMP_ATT_F"] if p["COMP_ATT"] else 0.0, n.arm_length / n.Iyy, att_dt),
+            (p["COMP_ATT_F"] if p["COMP_ATT"] else 0.0, 1.0 / n.Izz, att_dt),
+        )
+    ):
+        if f > 0:
+            obs = DisturbanceObserver(f, b, dt)
+            (a11, a12), (a21, a22) = obs.ad
+            q[COMP + N_COMP * j : COMP + N_COMP * (j + 1)] = (
+                1.0,
+                b * dt,
+                f * f,
+                a11,
+                a12,
+                a21,
+                a22,
+                *obs.bd,
+            )
     n_rows = math.floor(max(duration - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
     table = dist.table(n_rows) if cfg.kind == "random" and active else np.zeros((1, 6))
     return s, q, table
@@ -184,6 +222,18 @@ def _shaper_update(s, j, target, dt, vel_max, acc_max, k, w_f):
 
 
 @numba.njit(cache=True)
+def _observe(s, p, j, v, u):
+    """compensator.DisturbanceObserver.update of observer j; returns (q_hat, q_hat')."""
+    o, c = OBS + 3 * j, COMP + N_COMP * j
+    q = (v - s[o]) / p[c + 1] - u
+    s[o] = v
+    x1, x2 = s[o + 1], s[o + 2]
+    s[o + 1] = p[c + 3] * x1 + p[c + 4] * x2 + p[c + 7] * q
+    s[o + 2] = p[c + 5] * x1 + p[c + 6] * x2 + p[c + 8] * q
+    return p[c + 2] * s[o + 1], p[c + 2] * s[o + 2]
+
+
+@numba.njit(cache=True)
 def _position(s, p, t):
     """cascade.Cascade.update_position, horizontal loop engaged."""
     x = s[X : X + 12]
@@ -202,17 +252,37 @@ def _position(s, p, t):
             s[b : b + 5] = 0.0
             s[b + 0] = p[REF + j]
             s[b + 3] = p[REF + j]
+    q_x = q_y = q_z = dq_x = dq_y = 0.0
+    C = COMP
+    if p[C] or p[C + 2 * N_COMP] or p[C + 3 * N_COMP]:  # Cascade.update_position's observers
+        u_mean = (0.0, 0.0, 0.0)
+        u_now = (
+            a_x / G,
+            a_y / G,
+            s[APPLIED] * math.cos(x[3]) * math.cos(x[4]) - p[NOMINAL + 0] * G,
+        )
+        u_mean = (
+            0.5 * (s[U_THEN] + u_now[0]),
+            0.5 * (s[U_THEN + 1] + u_now[1]),
+            0.5 * (s[U_THEN + 2] + u_now[2]),
+        )
+        s[U_THEN : U_THEN + 3] = u_now
+        if p[C]:
+            q_x, dq_x = _observe(s, p, 0, x[6], u_mean[0])
+            q_y, dq_y = _observe(s, p, 1, x[7], u_mean[1])
+        if p[C + 2 * N_COMP]:
+            q_z, _ = _observe(s, p, 2, x[8], u_mean[2])
     g = p[GAINS : GAINS + 12]
     bx, by, bz = SHAPER, SHAPER + 5, SHAPER + 10
     # position.tilt_references (eq. 6)
     e_x, e_y = x[0] - s[bx], x[1] - s[by]
     de_x, de_y = x[6] - s[bx + 1], x[7] - s[by + 1]
-    dde_x = a_x - s[bx + 2]
-    dde_y = a_y - s[by + 2]
-    a = -(g[0] * e_x + g[1] * de_x)
-    b = g[2] * e_y + g[3] * de_y
-    da = -(g[0] * de_x + g[1] * dde_x)
-    db = g[2] * de_y + g[3] * dde_y
+    dde_x = a_x + G * q_x - s[bx + 2]
+    dde_y = a_y + G * q_y - s[by + 2]
+    a = -(g[0] * e_x + g[1] * de_x) - q_x
+    b = g[2] * e_y + g[3] * de_y + q_y
+    da = -(g[0] * de_x + g[1] * dde_x) - dq_x
+    db = g[2] * de_y + g[3] * dde_y + dq_y
     theta_r = a * cpsi - b * spsi
     phi_r = a * spsi + b * cpsi
     thetad_r = da * cpsi - db * spsi - phi_r * x[11]
@@ -223,7 +293,7 @@ def _position(s, p, t):
     if phi_r > m or phi_r < -m:
         phi_r, phid_r = math.copysign(m, phi_r), 0.0
     # position.collective_thrust
-    u_z = -(g[4] * (x[2] - s[bz]) + g[5] * (x[8] - s[bz + 1]))
+    u_z = -(g[4] * (x[2] - s[bz]) + g[5] * (x[8] - s[bz + 1])) - q_z
     if p[L + 3]:
         u_z += p[NOMINAL + 0] * G
     if p[L + 4]:
@@ -251,6 +321,12 @@ def _attitude(s, p, t):
     u_theta = -(g[8] * (x[4] - theta_r) + g[9] * (x[10] - thetad_r))
     e_psi = (x[5] - psi_r + math.pi) % TWO_PI - math.pi  # attitude.wrap_pi
     u_psi = -(g[10] * e_psi + g[11] * x[11])
+    comp = p[COMP] or p[COMP + 2 * N_COMP] or p[COMP + 3 * N_COMP]
+    if p[COMP + 3 * N_COMP]:
+        q_phi, _ = _observe(s, p, 3, x[9], s[APPLIED + 1])
+        q_theta, _ = _observe(s, p, 4, x[10], s[APPLIED + 2])
+        q_psi, _ = _observe(s, p, 5, x[11], s[APPLIED + 3])
+        u_phi, u_theta, u_psi = u_phi - q_phi, u_theta - q_theta, u_psi - q_psi
     # mixer.mix on the nominal airframe
     k_f, k_tau, w_max = p[NOMINAL + 1], p[NOMINAL + 2], p[NOMINAL + 3]
     f_max = k_f * w_max**2
@@ -270,11 +346,21 @@ def _attitude(s, p, t):
     lo = max(-f1, -f3, f2 - f_max, f4 - f_max)
     y = _clip(y, lo, hi)
     inv_kf = 1.0 / k_f
+    w1 = math.sqrt(abs(f1 + y) * inv_kf)
+    w2 = math.sqrt(abs(f2 - y) * inv_kf)
+    w3 = math.sqrt(abs(f3 + y) * inv_kf)
+    w4 = math.sqrt(abs(f4 - y) * inv_kf)
+    if comp:  # what the mixer delivered, as sitl.dynamics.rotor_inputs computes it
+        s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+        s[APPLIED] = k_f * (s1 + s2 + s3 + s4)
+        s[APPLIED + 1] = k_f * (s2 - s4)
+        s[APPLIED + 2] = k_f * (s1 - s3)
+        s[APPLIED + 3] = k_tau * (s1 - s2 + s3 - s4)
     wp = p[PLANT + 8]  # the plant clips to its own omega_max (plant.Plant.step)
-    s[OMEGA + 0] = _clip(math.sqrt(abs(f1 + y) * inv_kf), 0.0, wp)
-    s[OMEGA + 1] = _clip(math.sqrt(abs(f2 - y) * inv_kf), 0.0, wp)
-    s[OMEGA + 2] = _clip(math.sqrt(abs(f3 + y) * inv_kf), 0.0, wp)
-    s[OMEGA + 3] = _clip(math.sqrt(abs(f4 - y) * inv_kf), 0.0, wp)
+    s[OMEGA + 0] = _clip(w1, 0.0, wp)
+    s[OMEGA + 1] = _clip(w2, 0.0, wp)
+    s[OMEGA + 2] = _clip(w3, 0.0, wp)
+    s[OMEGA + 3] = _clip(w4, 0.0, wp)
 
 
 @numba.njit(cache=True)

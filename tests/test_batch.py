@@ -21,6 +21,12 @@ CASES = [
     ),
     ({"POS_SHAPE": 0, "ATT_D_MODE": 0, "DIST_KIND": 1, "DIST_T0": 1.0}, Reference(z=10.5)),
     ({"ATT_D_MODE": 1}, Reference(x=0.05, z=10.0)),  # the unstable cascade diverges alike
+    (
+        {"COMP_XY": 1, "COMP_Z": 1, "COMP_ATT": 1, "DIST_KIND": 3, "SIM_MASS_SCALE": 1.3},
+        Reference(x=1.0, y=-1.0, z=10.5, psi=0.3),
+    ),
+    ({"COMP_Z": 1, "COMP_Z_F": 40.0, "SIM_IZZ_SCALE": 1.2}, Reference(z=11.0)),
+    ({"COMP_ATT": 1, "DIST_KIND": 1, "DIST_ATT_MAG": 2.0}, Reference(y=1.0, z=10.0)),
 ]
 DURATION = 4.0
 
@@ -65,7 +71,6 @@ def test_split_runs_equal_one_run(n):
     np.testing.assert_array_equal(a.states, b.states)
 
 
-@pytest.mark.parametrize("setting", [{"SIM_MODEL": 1}, {"COMP_Z": 1}])
-def test_cases_the_kernel_cannot_fly_are_refused_not_misflown(setting):
+def test_the_linear_model_is_refused_not_misflown():
     with pytest.raises(ValueError, match="batch stepper"):
-        BatchSimulation([Case(ParameterSet(setting), HOVER, Reference(z=10.0))], 1.0)
+        BatchSimulation([Case(ParameterSet({"SIM_MODEL": 1}), HOVER, Reference(z=10.0))], 1.0)

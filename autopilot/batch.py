@@ -158,6 +158,8 @@ class BatchSimulation:
         packed = [pack(c, nominal, duration) for c in cases]
         self.S = np.array([p[0] for p in packed])
         self.P = np.array([p[1] for p in packed])
+        if len(set(self.P[:, RATES + 2])) > 1:
+            raise ValueError("the vehicles of a batch share one clock: give them one SIM_RATE_HZ")
         rows = max(p[2].shape[0] for p in packed)
         self.D = np.zeros((len(cases), rows, 6))
         for i, p in enumerate(packed):
@@ -185,6 +187,44 @@ class BatchSimulation:
             _advance(self.S, self.P, self.D, record_every)
         out.append(self.states.copy())
         return np.array(out)
+
+    def record(self, seconds: float, every: int, column: int) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``seconds``, sampling one state column every ``every`` ticks, in one
+        compiled call. Returns (samples of shape (n_records, N), per-vehicle flags of shape
+        (N, 2): the largest |roll| or |pitch| [rad] and the lowest altitude [m] seen at any
+        tick), the flags being what a sweep needs to call a flight diverged."""
+        n = round(seconds / self.P[0, RATES + 2])
+        n_rec = n // every
+        out = np.empty((n_rec + 1, self.S.shape[0]))
+        flags = np.empty((self.S.shape[0], 2))
+        # Small dynamic chunks of vehicles: a thread that loses its core to other work (the
+        # sweep packs the next batch meanwhile) does not hold the others at the end.
+        previous = numba.set_parallel_chunksize(8)
+        try:
+            _advance_recording(self.S, self.P, self.D, n_rec, every, column, out, flags)
+        finally:
+            numba.set_parallel_chunksize(previous)
+        return out, flags
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _advance_recording(S, P, D, n_rec, every, col, out, flags):
+    for i in numba.prange(S.shape[0]):
+        q, x0, xs = np.zeros(6), np.empty(12), np.empty(12)
+        tilt, low = 0.0, math.inf
+        s = S[i]
+        for r in range(n_rec + 1):
+            out[r, i] = s[X + col]
+            if r == n_rec:
+                break
+            for _ in range(every):
+                _tick(s, P[i], D[i], q, x0, xs)
+                a = max(abs(s[X + 3]), abs(s[X + 4]))
+                # NaN compares false: a non-finite state is caught by the caller's isfinite
+                tilt = a if a > tilt else tilt
+                low = s[X + 2] if s[X + 2] < low else low
+        flags[i, 0] = tilt
+        flags[i, 1] = low
 
 
 @numba.njit(parallel=True, cache=True)

@@ -61,3 +61,43 @@ def step_metrics(
         steady_rms_error=float(np.sqrt(np.mean((amplitude - e[len(e) // 2 :]) ** 2))),
         final_value=final,
     )
+
+
+def step_metrics_batch(
+    t: np.ndarray, Y: np.ndarray, amplitude: float, y0: np.ndarray, band: float = 0.02
+) -> dict[str, np.ndarray]:
+    """``step_metrics`` of many responses at once: ``Y`` is (n_samples, N), ``y0`` (N,).
+
+    Returns a dict of arrays of shape (N,), one per ``StepMetrics`` field, with the same
+    definitions (``tests/test_metrics.py`` holds them equal).
+    """
+    t = np.asarray(t, dtype=float)
+    E = np.asarray(Y, dtype=float) - np.asarray(y0, dtype=float)[None, :]
+    n, N = E.shape
+    if amplitude == 0 or n < 2:
+        raise ValueError("step metrics need a non-zero amplitude and at least two samples")
+    n_tail = max(1, n // 20)
+    final = np.mean(E[-n_tail:], axis=0)
+    R = E / amplitude
+    outside = np.abs(R - 1.0) > band
+    any_out = outside.any(axis=0)
+    last_out = n - 1 - np.argmax(outside[::-1], axis=0)
+    settling = np.where(
+        ~any_out,
+        0.0,
+        np.where(last_out == n - 1, np.nan, t[np.minimum(last_out + 1, n - 1)] - t[0]),
+    )
+    overshoot = np.maximum(0.0, np.max(R, axis=0) - 1.0) * 100.0
+    hit10, hit90 = R >= 0.1, R >= 0.9
+    i10, i90 = np.argmax(hit10, axis=0), np.argmax(hit90, axis=0)
+    rise = np.where(hit10.any(axis=0) & hit90.any(axis=0), t[i90] - t[i10], np.nan)
+    return {
+        "amplitude": np.full(N, float(amplitude)),
+        "percent_error": np.abs(final - amplitude) / abs(amplitude) * 100.0,
+        "settling_time_s": settling,
+        "overshoot_pct": overshoot,
+        "rise_time_s": rise,
+        "rms_error": np.sqrt(np.mean((amplitude - E) ** 2, axis=0)),
+        "steady_rms_error": np.sqrt(np.mean((amplitude - E[n // 2 :]) ** 2, axis=0)),
+        "final_value": final,
+    }

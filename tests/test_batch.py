@@ -74,3 +74,14 @@ def test_split_runs_equal_one_run(n):
 def test_the_linear_model_is_refused_not_misflown():
     with pytest.raises(ValueError, match="batch stepper"):
         BatchSimulation([Case(ParameterSet({"SIM_MODEL": 1}), HOVER, Reference(z=10.0))], 1.0)
+
+
+def test_recording_equals_stepping_and_its_flags_are_the_extremes():
+    cases = [Case(ParameterSet(p), HOVER, r) for p, r in CASES]
+    a, b = BatchSimulation(cases, DURATION), BatchSimulation(cases, DURATION)
+    full = a.run(1.0, record_every=1)  # every tick
+    one, flags = b.record(1.0, 10, 0)
+    np.testing.assert_array_equal(one, full[::10, :, 0])
+    np.testing.assert_array_equal(a.states, b.states)
+    np.testing.assert_array_equal(flags[:, 0], np.max(np.abs(full[1:, :, 3:5]), axis=(0, 2)))
+    np.testing.assert_array_equal(flags[:, 1], np.min(full[1:, :, 2], axis=0))

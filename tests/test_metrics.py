@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.metrics import step_metrics
+from autopilot.metrics import step_metrics, step_metrics_batch
 
 
 def test_first_order_response():
@@ -47,3 +47,23 @@ def test_negative_steps_and_bad_input():
     assert m.percent_error < 1e-3 and m.overshoot_pct == 0.0
     with pytest.raises(ValueError):
         step_metrics(t, t, 0.0)
+
+
+def test_batch_metrics_equal_one_at_a_time():
+    """Responses that settle, overshoot, never settle, never rise, and a negative step."""
+    t = np.linspace(0.0, 8.0, 1601)
+    wn = 3.0
+    responses = [
+        1.0 - np.exp(-2.0 * t),
+        1.0 - np.exp(-0.3 * wn * t) * np.cos(wn * t),
+        1.0 + 0.05 * np.sin(5.0 * t),
+        0.05 * (1.0 - np.exp(-t)),
+        np.zeros_like(t),
+    ]
+    for amplitude in (1.0, -0.5):
+        Y = np.array([2.0 + amplitude * r for r in responses]).T
+        got = step_metrics_batch(t, Y, amplitude, np.full(Y.shape[1], 2.0))
+        for j in range(Y.shape[1]):
+            want = step_metrics(t, Y[:, j], amplitude, y0=2.0).as_dict()
+            for name, value in want.items():
+                np.testing.assert_equal(got[name][j], value, err_msg=f"{name} of response {j}")

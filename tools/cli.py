@@ -161,6 +161,44 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from tools import sweep_config
+    from tools.sweep import summary, sweep
+
+    try:
+        config = sweep_config.load(args.config)
+        if args.samples is not None:
+            config = sweep_config.with_samples(config, args.samples)
+    except sweep_config.ConfigError as e:
+        raise UserError(str(e)) from None
+    out = Path(args.out or Path(args.config).with_suffix(".csv").name)
+    try:
+        result = sweep(config, out, scheduler=args.scheduler, resume=args.resume)
+    except (FileNotFoundError, OSError) as e:
+        raise UserError(str(e)) from None
+    if result.interrupted:
+        print(
+            f"interrupted: {len(result.data['sample'])} of {config.samples} flights kept in "
+            f"{out}; continue with: quad-sitl sweep {args.config} --out {out} --resume",
+            file=sys.stderr,
+        )
+        return 130
+    print(summary(config, result.data))
+    rate = result.flown / result.wall_s if result.wall_s > 0 else math.inf
+    print(f"\nflew {result.flown} flights in {result.wall_s:.1f} s ({rate:.0f} flights/s)")
+    print(f"rows in {out}")
+    if not args.no_plots:
+        from tools.sweep_plots import plot_histograms, plot_map
+
+        stem = out.with_suffix("")
+        print(f"wrote {plot_histograms(config, result.data, Path(f'{stem}_hist.png'))}")
+        if config.report.map:
+            path = Path(f"{stem}_map.png")
+            plot_map(config, result.data, config.report.map, config.report.metric, path)
+            print(f"wrote {path}")
+    return 0
+
+
 def cmd_selftest(args: argparse.Namespace) -> int:
     from tools.selftest import run_selftest
 
@@ -246,6 +284,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--evaluations", type=int, default=60, help="optimiser budget (default 60)")
     _add_common(p)
     p.set_defaults(func=cmd_tune)
+
+    p = sub.add_parser("sweep", help="Monte Carlo campaign of step flights from a TOML file")
+    p.add_argument("config", metavar="CONFIG.toml", help="campaign file (see the README)")
+    p.add_argument("--out", metavar="FILE", help="rows, .csv or .parquet (default CONFIG.csv)")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a Dask scheduler (tcp://HOST:PORT), or local:N for N local workers; "
+        "default: this process, on all cores",
+    )
+    p.add_argument("--resume", action="store_true", help="keep the finished rows of --out")
+    p.add_argument("--samples", type=int, help="override [scenario] samples")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("selftest", help="reliability figures: fuzz, flood, kill -9, signing")
     p.set_defaults(func=cmd_selftest)

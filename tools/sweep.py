@@ -1,0 +1,354 @@
+"""``quad-sitl sweep CONFIG.toml``: Monte Carlo campaigns on the batch stepper.
+
+Contract of the parts:
+
+- ``run_chunk(task)`` flies samples [start, stop) of a campaign in one compiled batch and
+  returns their rows. It is a pure function of its task (a plain dict), so it runs the same in
+  this process or on a Dask worker, and a lost chunk can be flown again anywhere.
+- ``Rows`` is the results file: rows are appended a chunk at a time and flushed to disk, so
+  an interrupted sweep keeps every chunk it finished; ``--resume`` skips them. At the end the
+  file is rewritten in sample order, so it is the same byte for byte however the work was cut,
+  scheduled or interrupted.
+- ``sweep`` drives the chunks: embedded (this process; numba spreads each batch over all
+  cores), or on a Dask cluster (``--scheduler tcp://HOST:PORT``, or ``local:N`` for N
+  single-threaded local workers).
+
+A flight *diverged* when its state stopped being finite, it tilted past 1.5 rad (the paper
+bounds |phi|, |theta| < pi/2), it touched the ground (it starts hovering at 10 m), or the
+stepped axis strayed more than 10 step amplitudes from its reference. Its metrics are NaN.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from tools.progress import Progress
+from tools.sweep_config import METRICS, SweepConfig
+
+RECORD_EVERY = 5  # ticks between samples of the stepped axis (200 Hz at the default rate)
+TILT_LIMIT = 1.5  # rad
+RUNAWAY = 10.0  # step amplitudes
+AXIS_COLUMN = {"x": 0, "y": 1, "z": 2}
+
+
+def task_of(config: SweepConfig, start: int, stop: int, threads: int = 0) -> dict:
+    """What a worker needs to fly samples [start, stop): plain data, no config parsing."""
+    return {
+        "axis": config.axis,
+        "step": config.step,
+        "duration": config.duration,
+        "fixed": dict(config.fixed),
+        "start": start,
+        "inputs": {k: v.tolist() for k, v in config.inputs(start, stop).items()},
+        "threads": threads,
+    }
+
+
+def run_chunk(task: dict) -> dict[str, list]:
+    """Fly one chunk; returns columns: sample, the inputs, the metrics and diverged."""
+    return fly_chunk(prepare_chunk(task))
+
+
+def prepare_chunk(task: dict) -> tuple[dict, object]:
+    """The packed batch of a task (Python work: parameters, disturbance tables)."""
+    from autopilot.batch import BatchSimulation, Case
+    from autopilot.cascade import Reference
+    from autopilot.experiment import hover_state
+    from autopilot.params import ParameterSet
+
+    inputs = task["inputs"]
+    n = len(next(iter(inputs.values()))) if inputs else 0
+    hover = hover_state()
+    ref = Reference(z=hover[2])
+    setattr(ref, task["axis"], getattr(ref, task["axis"]) + task["step"])
+    cases = []
+    for i in range(n):
+        values = {**task["fixed"], **{k: v[i] for k, v in inputs.items()}}
+        cases.append(Case(ParameterSet(values), hover, ref))
+    return task, BatchSimulation(cases, task["duration"])
+
+
+def fly_chunk(prepared: tuple[dict, object]) -> dict[str, list]:
+    """Fly a prepared batch (compiled, all cores, without the GIL) and score every flight."""
+    import numba
+
+    from autopilot.batch import RATES
+    from autopilot.metrics import step_metrics_batch
+
+    task, batch = prepared
+    if task.get("threads"):
+        numba.set_num_threads(min(task["threads"], numba.config.NUMBA_NUM_THREADS))
+    step = task["step"]
+    Y, flags = batch.record(task["duration"], RECORD_EVERY, AXIS_COLUMN[task["axis"]])
+    n = Y.shape[1]
+    t = np.arange(Y.shape[0]) * RECORD_EVERY * batch.P[0, RATES + 2]
+    y0 = Y[0]
+    finite = np.isfinite(batch.states).all(axis=1) & np.isfinite(Y).all(axis=0)
+    with np.errstate(invalid="ignore"):
+        stray = np.nanmax(np.abs(Y - (y0 + step)[None, :]), axis=0) > RUNAWAY * abs(step)
+    diverged = ~finite | (flags[:, 0] > TILT_LIMIT) | (flags[:, 1] <= 0.0) | stray
+    with np.errstate(invalid="ignore", over="ignore"):
+        m = step_metrics_batch(t, np.where(np.isfinite(Y), Y, 0.0), step, y0)
+    out: dict[str, list] = {"sample": list(range(task["start"], task["start"] + n))}
+    for k, v in task["inputs"].items():
+        out[k] = [float(x) for x in v]
+    for k in METRICS:
+        out[k] = np.where(diverged, np.nan, m[k]).tolist()
+    out["diverged"] = diverged.astype(int).tolist()
+    return out
+
+
+def columns(config: SweepConfig) -> list[str]:
+    return ["sample", *config.input_names, *METRICS, "diverged"]
+
+
+class Rows:
+    """The results file (CSV while the sweep runs) and its sidecar ``.meta.json``."""
+
+    def __init__(self, path: Path, config: SweepConfig) -> None:
+        self.path = Path(path)
+        self.config = config
+        self.columns = columns(config)
+        self.csv_path = (
+            self.path if self.path.suffix != ".parquet" else self.path.with_suffix(".partial.csv")
+        )
+        self.meta = self.path.with_name(self.path.name + ".meta.json")
+
+    def start(self, resume: bool) -> set[int]:
+        """Open for writing; returns the samples already done (``resume``), else starts anew."""
+        digest = self.config.digest()
+        if resume:
+            if not self.meta.exists() or not self.csv_path.exists():
+                raise FileNotFoundError(
+                    f"nothing to resume: {self.csv_path} or {self.meta} is missing"
+                )
+            meta = json.loads(self.meta.read_text())
+            if meta.get("digest") != digest:
+                raise ValueError(
+                    f"{self.path} was made by a different campaign (digest "
+                    f"{meta.get('digest')}, this one {digest}): resume refused"
+                )
+            done = self._keep_whole_chunks()
+            return done
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.meta.write_text(json.dumps({"digest": digest, "columns": self.columns}) + "\n")
+        with open(self.csv_path, "w", newline="") as f:
+            csv.writer(f).writerow(self.columns)
+        return set()
+
+    def append(self, chunk: dict[str, list]) -> None:
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        for row in zip(*(chunk[c] for c in self.columns), strict=True):
+            w.writerow([_fmt(v) for v in row])
+        with open(self.csv_path, "a", newline="") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+
+    def read(self) -> dict[str, np.ndarray]:
+        with open(self.csv_path, newline="") as f:
+            r = csv.reader(f)
+            header = next(r)
+            rows = [row for row in r if len(row) == len(header)]
+        data = np.array(rows, dtype=float).reshape(-1, len(header))
+        return {c: data[:, i] for i, c in enumerate(header)}
+
+    def finish(self) -> dict[str, np.ndarray]:
+        """Rewrite in sample order (and as Parquet if asked); returns the columns."""
+        data = self.read()
+        order = np.argsort(data["sample"], kind="stable")
+        data = {k: v[order] for k, v in data.items()}
+        tmp = self.csv_path.with_name(self.csv_path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(self.columns)
+            for row in zip(*(data[c] for c in self.columns), strict=True):
+                w.writerow([_fmt(v, c) for v, c in zip(row, self.columns, strict=True)])
+        os.replace(tmp, self.csv_path)
+        if self.path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            pq.write_table(pa.table({k: data[k] for k in self.columns}), self.path)
+        return data
+
+    def _keep_whole_chunks(self) -> set[int]:
+        """Drop a torn last line and any chunk not wholly written; returns the samples kept."""
+        data = self.read()
+        have = set(data["sample"].astype(int).tolist())
+        keep = set()
+        for a, b in self.config.chunks():
+            if all(i in have for i in range(a, b)):
+                keep.update(range(a, b))
+        mask = np.array([int(s) in keep for s in data["sample"]], dtype=bool)
+        tmp = self.csv_path.with_name(self.csv_path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(self.columns)
+            for row in zip(*(data[c][mask] for c in self.columns), strict=True):
+                w.writerow([_fmt(v, c) for v, c in zip(row, self.columns, strict=True)])
+        os.replace(tmp, self.csv_path)
+        return keep
+
+
+def _fmt(v, column: str = "") -> str:
+    if column in ("sample", "diverged") or isinstance(v, int):
+        return str(int(v))
+    v = float(v)
+    return "nan" if math.isnan(v) else repr(v)
+
+
+@dataclass
+class SweepResult:
+    data: dict[str, np.ndarray]
+    flown: int  # samples flown by this call (not resumed)
+    wall_s: float
+    interrupted: bool = False
+
+
+def sweep(
+    config: SweepConfig,
+    out: Path,
+    scheduler: str | None = None,
+    resume: bool = False,
+    show_progress: bool = True,
+    on_chunk: Callable[[int], None] | None = None,
+) -> SweepResult:
+    """Fly the campaign into ``out``; Ctrl-C keeps the finished chunks (``interrupted``)."""
+    rows = Rows(out, config)
+    done = rows.start(resume)
+    todo = [(a, b) for a, b in config.chunks() if not all(i in done for i in range(a, b))]
+    progress = Progress(len(config.chunks()), "sweep")
+    progress.enabled = progress.enabled and show_progress
+    for _ in range(len(config.chunks()) - len(todo)):
+        progress.done += 1
+    t0 = time.perf_counter()
+    flown = 0
+    interrupted = False
+    results = _embedded(config, todo) if scheduler is None else _dask(config, todo, scheduler)
+    try:
+        for chunk in results:
+            rows.append(chunk)
+            flown += len(chunk["sample"])
+            progress.advance(f"{flown} flights")
+            if on_chunk:
+                on_chunk(flown)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        results.close()
+    wall = time.perf_counter() - t0
+    data = rows.read() if interrupted else rows.finish()
+    return SweepResult(data, flown, wall, interrupted)
+
+
+def _embedded(config: SweepConfig, todo):
+    """Chunks in order; the next one is packed in a thread while this one flies (the
+    compiled kernel runs without the GIL), which keeps both cores busy."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    if not todo:
+        return
+    with ThreadPoolExecutor(1) as pool:
+        nxt = pool.submit(prepare_chunk, task_of(config, *todo[0]))
+        for k in range(len(todo)):
+            prepared = nxt.result()
+            if k + 1 < len(todo):
+                nxt = pool.submit(prepare_chunk, task_of(config, *todo[k + 1]))
+            yield fly_chunk(prepared)
+
+
+def _dask(config: SweepConfig, todo, scheduler: str):
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise RuntimeError(
+            "--scheduler needs Dask distributed: pip install 'quad-sitl[cluster]'"
+        ) from None
+    cluster = None
+    if scheduler.startswith("local:"):
+        n = int(scheduler.split(":", 1)[1])
+        cluster = LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        client = Client(cluster)
+    else:
+        client = Client(scheduler, timeout=10)
+    try:
+        threads = {w["id"]: w["nthreads"] for w in client.scheduler_info()["workers"].values()}
+        per_task = max(1, min(threads.values())) if threads else 1
+        futures = [
+            client.submit(
+                run_chunk, task_of(config, a, b, per_task), key=f"sweep-{a}", pure=False, retries=3
+            )
+            for a, b in todo
+        ]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        finally:
+            client.cancel(futures)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def summary(config: SweepConfig, data: dict[str, np.ndarray]) -> str:
+    """Quantiles per metric over the flights that did not diverge, and divergence rates."""
+    n = len(data["sample"])
+    div = data["diverged"].astype(bool)
+    lines = [
+        f"{n} flights of a {config.step:g} m step on {config.axis}, {config.duration:g} s each; "
+        f"diverged {div.sum()} ({100.0 * div.mean() if n else 0.0:.2f} %)",
+        "",
+        f"{'metric':<18} {'p5':>10} {'p25':>10} {'median':>10} {'p75':>10} {'p95':>10} "
+        f"{'never':>7}",
+    ]
+    for k in METRICS:
+        v = data[k][~div]
+        never = ""
+        if k in ("settling_time_s", "rise_time_s"):
+            never = f"{100.0 * np.isnan(v).mean():6.1f}%" if len(v) else ""
+        v = v[np.isfinite(v)]
+        q = np.quantile(v, [0.05, 0.25, 0.5, 0.75, 0.95]) if len(v) else [math.nan] * 5
+        lines.append(f"{k:<18} " + " ".join(f"{x:10.4g}" for x in q) + f" {never:>7}")
+    rep = config.report
+    if rep.by:
+        lines += ["", *divergence_table(data, rep.by, rep.bins, rep.split)]
+    return "\n".join(lines)
+
+
+def divergence_table(data, by: str, bins: int, split: str | None) -> list[str]:
+    x = data[by]
+    edges = np.linspace(x.min(), x.max(), bins + 1) if len(x) else np.zeros(bins + 1)
+    groups = [None] if split is None else sorted(set(data[split].tolist()))
+    head = f"{by + ' bin':<20} " + " ".join(
+        f"{'all' if g is None else f'{split}={g:g}':>14}" for g in groups
+    )
+    lines = [f"divergence rate (flights) by {by}" + (f" and {split}" if split else ""), head]
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
+    for b in range(bins):
+        cells = []
+        for g in groups:
+            m = idx == b
+            if g is not None:
+                m &= data[split] == g
+            k = int(m.sum())
+            rate = 100.0 * data["diverged"][m].mean() if k else math.nan
+            cells.append(f"{rate:6.1f}% ({k:5d})")
+        lines.append(
+            f"[{edges[b]:7.3g}, {edges[b + 1]:7.3g}]   " + " ".join(f"{c:>14}" for c in cells)
+        )
+    return lines

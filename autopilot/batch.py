@@ -44,7 +44,8 @@ N_STATE = 65
 # Parameter columns; COMP holds (on, b, f², a11, a12, a21, a22, b1, b2) per observer.
 (REF, GAINS, LIM, NOMINAL, PLANT, RATES, DIST, COMP) = (0, 4, 16, 27, 31, 40, 43, 53)
 N_COMP = 9
-N_PARAM = COMP + 6 * N_COMP
+MIX = COMP + 6 * N_COMP  # 1: the mixer gives roll and pitch priority over thrust
+N_PARAM = MIX + 1
 
 
 @dataclass
@@ -145,6 +146,7 @@ def pack(
                 a22,
                 *obs.bd,
             )
+    q[MIX] = p["MIX_PRIORITY"]
     n_rows = math.floor(max(duration - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
     table = dist.table(n_rows) if cfg.kind == "random" and active else np.zeros((1, 6))
     return s, q, table
@@ -374,6 +376,10 @@ def _attitude(s, p, t):
     base = 0.25 * u_z
     room = min(base, f_max - base)
     need = 0.5 * max(abs(u_phi), abs(u_theta))
+    if need > room and p[MIX]:
+        want = min(need, 0.5 * f_max)
+        base = min(max(base, want), f_max - want)
+        room = min(base, f_max - base)
     if need > room:
         sc = room / need
         u_phi, u_theta = u_phi * sc, u_theta * sc

@@ -165,7 +165,7 @@ class Cascade:
             self.q_hat = (*self.q_hat[:3], q_phi, q_theta, q_psi)
         self.u = (tg.u_z, u_phi, u_theta, u_psi)
         omega = mix(tg.u_z, u_phi, u_theta, u_psi, self.airframe, lim.thrust_min,
-                    lim.thrust_max)  # fmt: skip
+                    lim.thrust_max, lim.attitude_first)  # fmt: skip
         if lim.comp_xy or lim.comp_z or lim.comp_att:
             self._applied = rotor_inputs(omega, self.airframe)[:4]  # what the mixer delivered
         return omega

@@ -49,6 +49,7 @@ class Limits:
     tilt_max: float = 0.5236  # rad, limit on |phi_r| and |theta_r|
     thrust_min: float = 0.05  # fraction of maximum collective thrust
     thrust_max: float = 0.95  # fraction of maximum collective thrust
+    attitude_first: bool = False  # mixer: move the collective to give roll and pitch room
     hover_feedforward: bool = True  # add m·g to u_z
     tilt_compensation: bool = True  # divide u_z by cos(phi)·cos(theta)
     error_rate_d: bool = True  # attitude D term on d(i - r_i)/dt; False: measured rate only
@@ -65,6 +66,7 @@ class Limits:
             tilt_max=p["ATT_TILT_MAX"],
             thrust_min=p["THR_MIN"],
             thrust_max=p["THR_MAX"],
+            attitude_first=bool(p["MIX_PRIORITY"]),
             hover_feedforward=bool(p["POS_Z_FF"]),
             tilt_compensation=bool(p["POS_Z_TILT"]),
             error_rate_d=p["ATT_D_MODE"] == 0,

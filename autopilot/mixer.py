@@ -3,10 +3,18 @@
 Rotor forces f_i = k_f·w_i² satisfy f1+f2+f3+f4 = u_z, f2-f4 = u_phi, f1-f3 = u_theta and
 (k_tau/k_f)(f1-f2+f3-f4) = u_psi. Its exact inverse is ``sitl.dynamics.rotor_inputs``.
 
-Saturation keeps what matters most, as flight stacks do: collective thrust is clipped to
-[thrust_min, thrust_max] of the maximum; roll and pitch are then scaled together into the
-headroom left; yaw gets whatever remains. No rotor is ever asked for less than 0 or more than
-omega_max.
+Saturation: collective thrust is clipped to [thrust_min, thrust_max] of the maximum. Then,
+by default (thrust first), roll and pitch are scaled together into the headroom left. With
+``attitude_first`` (MIX_PRIORITY 1), as ArduPilot and PX4 do, the collective is moved first,
+as far as needed, to give roll and pitch their torque; they are scaled only when even half
+of every rotor's range is not enough. Yaw gets whatever remains. No rotor is ever asked for
+less than 0 or more than omega_max.
+
+Why it matters here: scaling roll and pitch scales the reference-rate part of the attitude D
+term with them, and without it the Table I cascade fails Routh-Hurwitz on x
+(``attitude.py``). A heavy vehicle (mass +30 %) under the paper's disturbance saturates
+often enough, thrust first, for x to limit-cycle; attitude first, it holds x and sinks a
+little instead.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ def mix(
     af: Airframe,
     thrust_min: float = 0.0,
     thrust_max: float = 1.0,
+    attitude_first: bool = False,
 ) -> tuple[float, float, float, float]:
     """Rotor speeds [rad/s] for the virtual inputs, with prioritised saturation."""
     f_max = af.k_f * af.omega_max**2  # N, one rotor
@@ -34,6 +43,10 @@ def mix(
     # the tilt direction is kept.
     room = min(base, f_max - base)
     need = 0.5 * max(abs(u_phi), abs(u_theta))
+    if need > room and attitude_first:
+        want = min(need, 0.5 * f_max)
+        base = min(max(base, want), f_max - want)
+        room = min(base, f_max - base)
     if need > room:
         s = room / need
         u_phi, u_theta = u_phi * s, u_theta * s

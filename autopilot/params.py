@@ -116,11 +116,20 @@ _SETTINGS = [
     ),
     _p("THR_MIN", 0.05, "", 0.0, 0.5, "collective thrust floor, fraction of maximum thrust"),
     _p("THR_MAX", 0.95, "", 0.3, 1.0, "collective thrust ceiling, fraction of maximum thrust"),
+    _p(
+        "MIX_PRIORITY",
+        0,
+        "",
+        0,
+        1,
+        "mixer saturation: 0 thrust first, 1 roll and pitch first (ArduPilot, PX4)",
+        int,
+    ),
     # Robust compensator: disturbance observers (autopilot/compensator.py), per loop.
     _p("COMP_XY", 0, "", 0, 1, "1: compensate the x and y position loops", int),
     _p("COMP_XY_F", 10.0, "rad/s", 0.5, 200.0, "x, y observer bandwidth f"),
     _p("COMP_Z", 0, "", 0, 1, "1: compensate the altitude loop", int),
-    _p("COMP_Z_F", 25.0, "rad/s", 0.5, 200.0, "z observer bandwidth f"),
+    _p("COMP_Z_F", 80.0, "rad/s", 0.5, 200.0, "z observer bandwidth f"),
     _p("COMP_ATT", 0, "", 0, 1, "1: compensate the roll, pitch and yaw loops", int),
     _p("COMP_ATT_F", 60.0, "rad/s", 0.5, 500.0, "attitude observer bandwidth f"),
     # Flight modes and failsafe (autopilot/flight.py).

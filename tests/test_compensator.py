@@ -85,12 +85,50 @@ def test_mass_mismatch_sag_is_removed():
     assert abs(10.0 - fixed.x[-1][2]) < 1e-3
 
 
-def test_altitude_under_the_paper_disturbance_and_variations():
-    var = {"DIST_KIND": 3, "SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 0.8}
+VARIATIONS = [
+    {},
+    {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM_IZZ_SCALE": 1.2},
+    {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 0.8, "SIM_IYY_SCALE": 0.8, "SIM_IZZ_SCALE": 0.8},
+]
+
+
+SAMPLE = 0.005  # s: fly_step records every 5 ticks, so settling times are on a 5 ms grid
+
+
+def _no_longer(comp, plain):
+    """Settling time no longer, to the metric's resolution of one sample; NaN (never
+    settles) is longer than any time."""
+    if math.isnan(plain.settling_time_s):
+        return True
+    if math.isnan(comp.settling_time_s):
+        return False
+    return comp.settling_time_s <= plain.settling_time_s + SAMPLE + 1e-9
+
+
+@pytest.mark.parametrize("variation", VARIATIONS, ids=["nominal", "heavy+I", "heavy-I"])
+def test_altitude_target_under_the_paper_disturbance_and_variations(variation):
+    """Issue 6's target on z: 5x smaller RMS error (second half), settling no longer."""
+    var = {"DIST_KIND": 3, **variation}
     plain = fly_step("z", 1.0, 10.0, ParameterSet(var)).metrics
     comp = fly_step("z", 1.0, 10.0, ParameterSet({**var, "COMP_Z": 1})).metrics
     assert comp.steady_rms_error * 5 < plain.steady_rms_error
-    assert comp.percent_error < 0.5 < plain.percent_error
+    assert _no_longer(comp, plain)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+@pytest.mark.parametrize("variation", VARIATIONS, ids=["nominal", "heavy+I", "heavy-I"])
+def test_target_on_every_axis_where_the_vehicle_has_the_authority(axis, variation):
+    """Issue 6's target on every position axis, at a 50 mg random disturbance (a fifth of the
+    paper's as read here) with the bandwidths at 50 (x, y) and 80 (z) rad/s. At 250 mg it
+    holds on z only: cancelling +-0.25 g on x and y needs more tilt authority than this
+    airframe has (autopilot/compensator.py)."""
+    var = {"DIST_KIND": 3, "DIST_MAG": 50.0, **variation}
+    comp = {"COMP_XY": 1, "COMP_XY_F": 50.0} if axis != "z" else {"COMP_Z": 1}
+    plain = fly_step(axis, 1.0, 10.0, ParameterSet(var)).metrics
+    got = fly_step(axis, 1.0, 10.0, ParameterSet({**var, **comp})).metrics
+    assert got.steady_rms_error * 5 < plain.steady_rms_error
+    assert _no_longer(got, plain)
 
 
 def test_horizontal_compensation_helps_under_the_paper_disturbance():

@@ -121,6 +121,26 @@ def test_mixer_saturation_keeps_rotors_in_range_and_thrust_first():
     assert 0 < upsi2 < 5.0
 
 
+def test_mixer_attitude_first_moves_the_collective_before_scaling():
+    f_max = AF.max_thrust / 4
+    # Near full thrust, 1.2 N of pitch does not fit above the collective: thrust gives way.
+    w = mix(AF.max_thrust * 0.9, 0.0, 1.2, 0.0, AF, attitude_first=True)
+    u_z, u_phi, u_theta, _, _ = rotor_inputs(w, AF)
+    assert u_theta == pytest.approx(1.2, rel=1e-9) and u_phi == pytest.approx(0.0, abs=1e-12)
+    assert u_z == pytest.approx(4 * (f_max - 0.6), rel=1e-9)  # lowered just enough
+    assert rotor_inputs(mix(AF.max_thrust * 0.9, 0.0, 1.2, 0.0, AF), AF)[2] < 1.2  # default
+    # More than half a rotor's range: the collective goes to the middle, then both scale.
+    w = mix(AF.max_thrust * 0.9, 2 * f_max, -4 * f_max, 0.0, AF, attitude_first=True)
+    u_z, u_phi, u_theta, _, _ = rotor_inputs(w, AF)
+    assert u_z == pytest.approx(2 * f_max, rel=1e-9)
+    assert u_theta == pytest.approx(-f_max, rel=1e-9) and u_phi / u_theta == pytest.approx(-0.5)
+    assert all(0.0 <= wi <= AF.omega_max * (1 + 1e-12) for wi in w)
+    # With room to spare nothing changes.
+    assert mix(AF.hover_thrust, 0.1, 0.2, 0.0, AF, attitude_first=True) == mix(
+        AF.hover_thrust, 0.1, 0.2, 0.0, AF
+    )
+
+
 def test_mixer_thrust_limits():
     w = mix(100.0, 0, 0, 0, AF, thrust_min=0.05, thrust_max=0.9)
     assert rotor_inputs(w, AF)[0] == pytest.approx(0.9 * AF.max_thrust)

@@ -51,3 +51,32 @@ def plot_steps(results: Sequence[StepResult], path: str | Path, title: str) -> P
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_compare(
+    pairs: Sequence[tuple[StepResult, StepResult]],
+    labels: tuple[str, str],
+    path: str | Path,
+    title: str,
+) -> Path:
+    """One panel per axis, two responses overlaid (for instance PD against compensated)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(pairs), 1, figsize=(7, 2.4 * len(pairs)), squeeze=False)
+    for ax, (a, b) in zip(axes[:, 0], pairs, strict=True):
+        tr = a.trajectory
+        ax.plot(tr.t, [a.amplitude] * len(tr.t), "k--", lw=1, label="step reference")
+        parts = []
+        for r, label in zip((a, b), labels, strict=True):
+            ax.plot(r.trajectory.t, r.response, lw=1.3, label=label)
+            parts.append(f"{label}: RMS 2nd half {r.metrics.steady_rms_error:.4f}")
+        ax.set_ylabel(f"{a.axis} [{UNITS[a.axis]}]")
+        ax.set_title(", ".join(parts), fontsize=9)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=8, loc="lower right")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

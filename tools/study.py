@@ -11,6 +11,12 @@ Cases, all unit steps from hover on the nonlinear plant:
    step is done; a response that has not reached the step scores badly too) on seeds other
    than the one it reports, so the reported run is held out. It also flies the paper's
    printed k^p with the best k^d found.
+4. beyond the paper: the robust compensator of its conclusion (``autopilot/compensator.py``)
+   on the loop being stepped (COMP_XY for x and y, COMP_Z for z), against the PD alone, under
+   the paper's disturbance, on the nominal plant (``comp_disturbed``) and on a plant the
+   controller is not told about, mass +30 % and inertia +20 % (``varied``, ``comp_varied``,
+   Fig. 7); and under a disturbance of 50 mg, where the vehicle has the authority to cancel
+   it, with the bandwidths raised to 50 and 80 rad/s (``mild``, ``comp_mild``).
 """
 
 from __future__ import annotations
@@ -46,6 +52,10 @@ REPORT_SEED = 0
 # Table II as printed: three numbers under four headings (k^p, k^d, percent error, settling).
 PAPER_TABLE_II = {"x": (30, 5, 1), "y": (30, 1, 3), "z": (35, 2, 1)}
 PAPER_KP = {"x": 30.0, "y": 30.0, "z": 35.0}
+VARIED = {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM_IZZ_SCALE": 1.2}
+COMPENSATE = {"x": {"COMP_XY": 1}, "y": {"COMP_XY": 1}, "z": {"COMP_Z": 1}}
+MILD = {"DIST_MAG": 50.0, **VARIED}
+MILD_BANDWIDTH = {"COMP_XY_F": 50.0, "COMP_Z_F": 80.0}
 
 
 @dataclass
@@ -109,7 +119,7 @@ def run_study(
 ) -> list[Row]:
     base = dict(base or {})
     n_grid = sum(len(a) * len(b) for a, b in GRID.values())
-    progress = Progress(6 + 3 + n_grid + 6, "reproduce")
+    progress = Progress(6 + 3 + n_grid + 6 + 15, "reproduce")
     progress.enabled = progress.enabled and show_progress
     nominal = ParameterSet(base)
     rows: list[Row] = []
@@ -132,6 +142,20 @@ def run_study(
         r = _fly(axis, {**disturbed, kp_name: pk, kd_name: kd}, POSITION_DURATION, backend)
         rows.append(Row("paper_kp", axis, pk, kd, r))
         progress.advance(f"paper k^p {axis}")
+    g = _gains
+    for axis in POSITION_AXES:
+        comp = COMPENSATE[axis]
+        mild = {**disturbed, **MILD}
+        for case, values in (
+            ("comp_disturbed", {**disturbed, **comp}),
+            ("varied", {**disturbed, **VARIED}),
+            ("comp_varied", {**disturbed, **VARIED, **comp}),
+            ("mild", mild),
+            ("comp_mild", {**mild, **comp, **MILD_BANDWIDTH}),
+        ):
+            r = _fly(axis, values, POSITION_DURATION, backend)
+            rows.append(Row(case, axis, *g(axis, nominal), r))
+            progress.advance(f"{case} {axis}")
     return rows
 
 
@@ -170,6 +194,17 @@ def write_outputs(rows: list[Row], out: Path) -> list[Path]:
     paths = []
     for name, case, axes, title in figs:
         paths.append(plot_steps([by[(case, a)] for a in axes], out / name, title))
+    from tools.plotting import plot_compare
+
+    pairs = [(by[("varied", a)], by[("comp_varied", a)]) for a in POSITION_AXES]
+    paths.append(
+        plot_compare(
+            pairs,
+            ("PD", "compensated"),
+            out / "fig7_compensator.png",
+            "Fig. 7 (beyond the paper): random disturbance, mass +30 %, inertia +20 %",
+        )
+    )
     records = [r.record() for r in rows]
     csv_path = out / "metrics.csv"
     with csv_path.open("w", newline="") as f:
@@ -205,5 +240,8 @@ def markdown_table(records: list[dict[str, object]]) -> str:
         "\n`paper_table_ii` is Table II as printed: three numbers under four headings "
         "(k^p, k^d, percent error, settling time); one column was lost in extraction, so "
         "which is missing is not known. `never`: the response does not stay inside ±2 %.\n"
+        "`comp_*`: the robust compensator on the stepped loop; `varied`: mass +30 %, "
+        "inertia +20 %, not told to the controller; `mild`: the same at 50 mg, with the "
+        "compensator's bandwidths at 50 (x, y) and 80 (z) rad/s.\n"
     )
     return "\n".join(lines) + "\n" + note

@@ -27,7 +27,10 @@ CASES = [
     ),
     ({"COMP_Z": 1, "COMP_Z_F": 40.0, "SIM_IZZ_SCALE": 1.2}, Reference(z=11.0)),
     ({"COMP_ATT": 1, "DIST_KIND": 1, "DIST_ATT_MAG": 2.0}, Reference(y=1.0, z=10.0)),
-    ({"MIX_PRIORITY": 1, "SIM_MASS_SCALE": 1.4, "DIST_KIND": 3, "COMP_Z": 1}, Reference(x=2.0, z=10.0)),
+    (
+        {"MIX_PRIORITY": 1, "SIM_MASS_SCALE": 1.4, "DIST_KIND": 3, "COMP_Z": 1},
+        Reference(x=2.0, z=10.0),
+    ),
 ]
 DURATION = 4.0
 

@@ -97,14 +97,21 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
         "fig4_nominal_attitude.png",
         "fig5_disturbed.png",
         "fig6_retuned.png",
+        "fig7_compensator.png",
         "metrics.csv",
         "metrics.md",
     ):
         assert (tmp_path / name).stat().st_size > 0
     csv = (tmp_path / "metrics.csv").read_text().splitlines()
     assert csv[0].startswith("case,axis,kp,kd,percent_error")
-    assert len(csv) == 1 + 6 + 3 + 3 + 3
+    assert len(csv) == 1 + 6 + 3 + 3 + 3 + 5 * 3
     assert "| retuned | z |" in r.stdout
+    head = csv[0].split(",")
+    rows = {(c[0], c[1]): dict(zip(head, c, strict=True)) for c in (x.split(",") for x in csv[1:])}
+    steady = {k: float(v["steady_rms_error"]) for k, v in rows.items()}
+    assert steady[("comp_varied", "z")] * 5 < steady[("varied", "z")]
+    for axis in ("x", "y", "z"):
+        assert steady[("comp_mild", axis)] * 5 < steady[("mild", axis)]
 
 
 @pytest.mark.slow

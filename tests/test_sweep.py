@@ -98,6 +98,15 @@ def test_inputs_do_not_depend_on_chunks_order_or_sample_count():
     assert not np.array_equal(other_seed.inputs()["SIM_MASS_SCALE"], whole["SIM_MASS_SCALE"])
 
 
+def test_slices_across_stream_blocks_equal_the_whole():
+    big = small(samples=9000, chunk=1000)
+    whole = big.inputs()
+    for a, b in ((4000, 4200), (4095, 4097), (8191, 9000)):
+        part = big.inputs(a, b)
+        for name, values in whole.items():
+            np.testing.assert_array_equal(part[name], values[a:b], err_msg=name)
+
+
 def test_a_row_is_the_flight_the_reference_simulation_flies():
     config = small(samples=4, chunk=4)
     rows = run_chunk(task_of(config, 0, 4))

@@ -148,6 +148,10 @@ def cmd_poles(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from tools.bench import run_bench
 
+    if args.sweep:
+        from tools.bench_sweep import run_sweep_bench
+
+        return run_sweep_bench(args.sweep, args.cluster_samples, args.max_workers)
     return run_bench(args.duration, args.backend, args.realtime_seconds)
 
 
@@ -322,6 +326,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="how long the 1x timing runs (default 10)",
     )
+    p.add_argument(
+        "--sweep",
+        type=int,
+        metavar="N",
+        help="instead: sweep throughput, N ten-second flights embedded, then local clusters",
+    )
+    p.add_argument("--cluster-samples", type=int, default=8000, metavar="N")
+    p.add_argument("--max-workers", type=int, default=4, metavar="N")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("params", help="print parameters as a MAVProxy parameter file")

@@ -326,19 +326,30 @@ def summary(config: SweepConfig, data: dict[str, np.ndarray]) -> str:
         lines.append(f"{k:<18} " + " ".join(f"{x:10.4g}" for x in q) + f" {never:>7}")
     rep = config.report
     if rep.by:
-        lines += ["", *divergence_table(data, rep.by, rep.bins, rep.split)]
+        lines += ["", *divergence_table(data, rep.by, rep.bins, rep.split, rep.metric)]
     return "\n".join(lines)
 
 
-def divergence_table(data, by: str, bins: int, split: str | None) -> list[str]:
+def divergence_table(
+    data, by: str, bins: int, split: str | None, metric: str = "steady_rms_error"
+) -> list[str]:
+    """Per bin of ``by`` (and value of ``split``): divergence rate, the median of ``metric``
+    over the flights that did not diverge, and the number of flights."""
     x = data[by]
     edges = np.linspace(x.min(), x.max(), bins + 1) if len(x) else np.zeros(bins + 1)
     groups = [None] if split is None else sorted(set(data[split].tolist()))
+    width = 26
     head = f"{by + ' bin':<20} " + " ".join(
-        f"{'all' if g is None else f'{split}={g:g}':>14}" for g in groups
+        f"{'all' if g is None else f'{split}={g:g}':>{width}}" for g in groups
     )
-    lines = [f"divergence rate (flights) by {by}" + (f" and {split}" if split else ""), head]
+    lines = [
+        f"by {by}"
+        + (f" and {split}" if split else "")
+        + f": diverged %, median {metric} (flights)",
+        head,
+    ]
     idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
+    div = data["diverged"].astype(bool)
     for b in range(bins):
         cells = []
         for g in groups:
@@ -346,9 +357,11 @@ def divergence_table(data, by: str, bins: int, split: str | None) -> list[str]:
             if g is not None:
                 m &= data[split] == g
             k = int(m.sum())
-            rate = 100.0 * data["diverged"][m].mean() if k else math.nan
-            cells.append(f"{rate:6.1f}% ({k:5d})")
-        lines.append(
-            f"[{edges[b]:7.3g}, {edges[b + 1]:7.3g}]   " + " ".join(f"{c:>14}" for c in cells)
-        )
+            rate = 100.0 * div[m].mean() if k else math.nan
+            v = data[metric][m & ~div]
+            v = v[np.isfinite(v)]
+            med = float(np.median(v)) if len(v) else math.nan
+            cells.append(f"{rate:6.1f}% {med:9.4g} ({k:5d})")
+        row = " ".join(f"{c:>{width}}" for c in cells)
+        lines.append(f"[{edges[b]:7.3g}, {edges[b + 1]:7.3g}]   {row}")
     return lines

@@ -27,11 +27,12 @@
 Distributions: ``uniform = [lo, hi]``, ``loguniform = [lo, hi]``, ``normal = [mean, sd]``,
 ``integers = [lo, hi]`` (hi excluded), ``choice = [v, ...]``, ``grid = [lo, hi, n]``.
 
-*Reproducibility.* Each distribution draws from its own stream, seeded by the campaign seed
-and the distribution's key, and sample i takes the i-th draw. So a sample's inputs do not
-depend on the chunk size, the number of workers, the order of the file's entries, or the
-number of samples: a campaign of 1000 starts with the 100 flights of a campaign of 100. Grid
-entries are not random: their cartesian product is cycled by sample index.
+*Reproducibility.* Each distribution draws from its own stream, seeded by the campaign seed,
+the distribution's key and the block of 4096 samples, and sample i takes the i-th draw. So a
+sample's inputs do not depend on the chunk size, the number of workers, the order of the
+file's entries, or the number of samples: a campaign of 1000 starts with the 100 flights of a
+campaign of 100. Grid entries are not random: their cartesian product is cycled by sample
+index.
 
 Every drawn value is checked against the parameter table before anything flies.
 """
@@ -61,6 +62,7 @@ METRICS = (
     "steady_rms_error",
 )
 MAX_SAMPLES = 100_000_000
+BLOCK = 4096  # samples per seeded block of a distribution's stream
 # Parameters whose valid values depend on others (params.check_consistency): every sample's
 # combination is checked when one of them is sampled.
 COUPLED = {"SIM_RATE_HZ", "ATT_RATE_HZ", "POS_RATE_HZ", "THR_MIN", "THR_MAX"}
@@ -80,9 +82,18 @@ class Distribution:
     def key(self) -> str:
         return ",".join(self.names)
 
-    def draw(self, seed: int, n: int) -> np.ndarray:
-        """The first ``n`` draws of this distribution's stream (prefix-stable in ``n``)."""
-        rng = np.random.default_rng([seed, zlib.crc32(self.key.encode())])
+    def draw(self, seed: int, start: int, stop: int) -> np.ndarray:
+        """Draws ``start`` to ``stop`` of this distribution's stream. The stream is cut into
+        blocks of ``BLOCK`` samples, each seeded by (seed, key, block), so any slice costs
+        its own length, not its offset."""
+        first, last = start // BLOCK, (stop - 1) // BLOCK
+        parts = [self._block(seed, b) for b in range(first, last + 1)]
+        values = np.concatenate(parts) if parts else np.empty(0)
+        return values[start - first * BLOCK : stop - first * BLOCK]
+
+    def _block(self, seed: int, block: int) -> np.ndarray:
+        rng = np.random.default_rng([seed, zlib.crc32(self.key.encode()), block])
+        n = BLOCK
         a = self.args
         if self.kind == "uniform":
             return rng.uniform(a[0], a[1], n)
@@ -135,7 +146,7 @@ class SweepConfig:
         for d in self.distributions:
             if d.kind == "grid":
                 continue
-            values = d.draw(self.seed, stop)[start:]
+            values = d.draw(self.seed, start, stop)
             for name in d.names:
                 out[name] = values
         # Cartesian product of the grids, the last one fastest, cycled by sample index.
@@ -148,8 +159,8 @@ class SweepConfig:
                 out[name] = values
         if "DIST_SEED" not in out and "DIST_SEED" in self.input_names:
             # The random disturbance needs a seed per flight, else all share one sequence.
-            seeds = Distribution(("DIST_SEED",), "integers", (0, 2**31 - 1)).draw(self.seed, stop)
-            out["DIST_SEED"] = seeds[start:]
+            seeds = Distribution(("DIST_SEED",), "integers", (0, 2**31 - 1))
+            out["DIST_SEED"] = seeds.draw(self.seed, start, stop)
         for name, spec in SPECS.items():
             if name in out and spec.kind is int:
                 out[name] = np.round(out[name])

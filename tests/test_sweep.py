@@ -242,6 +242,23 @@ def test_a_lost_worker_s_chunks_are_flown_elsewhere(tmp_path, cluster):
     assert (tmp_path / "e.csv").read_bytes() == (tmp_path / "d.csv").read_bytes()
 
 
+@pytest.mark.slow
+def test_a_scheduler_that_does_not_answer_leaves_no_file(tmp_path):
+    pytest.importorskip("distributed")
+    from mavlink_io.links import free_udp_port
+
+    port = free_udp_port()  # nothing listens on TCP there either, in practice
+    out = tmp_path / "none.csv"
+    with pytest.raises(OSError, match="no Dask scheduler answers"):
+        sweep(small(), out, scheduler=f"tcp://127.0.0.1:{port}", show_progress=False)
+    assert not out.exists()
+    with pytest.raises(ValueError, match="tcp://HOST:PORT or local:N"):
+        sweep(small(), out, scheduler="127.0.0.1:8786", show_progress=False)
+    with pytest.raises(ValueError, match="local:N needs N"):
+        sweep(small(), out, scheduler="local:many", show_progress=False)
+    assert not out.exists()
+
+
 # -- the command line and the README's examples ----------------------------------------------
 
 

@@ -26,6 +26,7 @@ import json
 import math
 import os
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -227,7 +228,14 @@ def sweep(
 ) -> SweepResult:
     """Fly the campaign into ``out``; Ctrl-C keeps the finished chunks (``interrupted``)."""
     rows = Rows(out, config)
-    done = rows.start(resume)
+    # Connect first: a scheduler that does not answer leaves no file behind.
+    connection = _Cluster(scheduler) if scheduler is not None else None
+    try:
+        done = rows.start(resume)
+    except BaseException:
+        if connection is not None:
+            connection.close()
+        raise
     todo = [(a, b) for a, b in config.chunks() if not all(i in done for i in range(a, b))]
     progress = Progress(len(config.chunks()), "sweep")
     progress.enabled = progress.enabled and show_progress
@@ -236,7 +244,7 @@ def sweep(
     t0 = time.perf_counter()
     flown = 0
     interrupted = False
-    results = _embedded(config, todo) if scheduler is None else _dask(config, todo, scheduler)
+    results = _embedded(config, todo) if connection is None else _dask(connection, config, todo)
     try:
         for chunk in results:
             rows.append(chunk)
@@ -269,28 +277,50 @@ def _embedded(config: SweepConfig, todo):
             yield fly_chunk(prepared)
 
 
-def _dask(config: SweepConfig, todo, scheduler: str):
+class _Cluster:
+    """A connection to a Dask scheduler (and the LocalCluster behind ``local:N``)."""
+
+    def __init__(self, scheduler: str) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise RuntimeError(
+                "--scheduler needs Dask distributed: pip install 'quad-sitl[cluster]'"
+            ) from None
+        self.cluster = None
+        if scheduler.startswith("local:"):
+            n = scheduler.split(":", 1)[1]
+            if not (n.isdigit() and 1 <= int(n) <= 256):
+                raise ValueError(f"--scheduler local:N needs N in [1, 256], got {n!r}")
+            self.cluster = LocalCluster(
+                n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None
+            )
+            self.client = Client(self.cluster)
+        elif scheduler.startswith(("tcp://", "tls://")):
+            try:
+                self.client = Client(scheduler, timeout=5)
+            except (OSError, TimeoutError) as e:
+                raise OSError(f"no Dask scheduler answers at {scheduler}: {e}") from None
+        else:
+            raise ValueError(f"--scheduler takes tcp://HOST:PORT or local:N, got {scheduler!r}")
+
+    def close(self) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def _dask(connection: _Cluster, config: SweepConfig, todo):
+    from distributed import as_completed
+
+    client = connection.client
+    tag = f"sweep-{config.digest()}-{uuid.uuid4().hex[:8]}"
     try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise RuntimeError(
-            "--scheduler needs Dask distributed: pip install 'quad-sitl[cluster]'"
-        ) from None
-    cluster = None
-    if scheduler.startswith("local:"):
-        n = int(scheduler.split(":", 1)[1])
-        cluster = LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-        client = Client(cluster)
-    else:
-        client = Client(scheduler, timeout=10)
-    try:
-        threads = {w["id"]: w["nthreads"] for w in client.scheduler_info()["workers"].values()}
-        per_task = max(1, min(threads.values())) if threads else 1
+        threads = [w["nthreads"] for w in client.scheduler_info()["workers"].values()]
+        per_task = max(1, min(threads)) if threads else 1
         futures = [
             client.submit(
-                run_chunk, task_of(config, a, b, per_task), key=f"sweep-{a}", pure=False, retries=3
+                run_chunk, task_of(config, a, b, per_task), key=f"{tag}-{a}", pure=False, retries=3
             )
             for a, b in todo
         ]
@@ -300,9 +330,7 @@ def _dask(config: SweepConfig, todo, scheduler: str):
         finally:
             client.cancel(futures)
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        connection.close()
 
 
 def summary(config: SweepConfig, data: dict[str, np.ndarray]) -> str:

@@ -28,15 +28,18 @@ hold at the loop's own rate, over the interval that just ended (closed form in
 and the rates measured up to tick k, never the control computed at tick k, which acts only
 from then on: there is no algebraic loop.
 
-*What limits f.* The sample rate: f·T must stay well below 1 for the discrete observer to act
-like F (f ≲ 0.2/T: 50 rad/s at the 250 Hz position loop, 100 rad/s at the 500 Hz attitude
-loop). Noise: the estimate's gain on noise in v rises to about f/(b·T) at the sample rate, and
-its rate's f times that (the simulation has none; a real vehicle does). For x and y, the
-vehicle's authority: to cancel q_x the vehicle must tilt by -q_x, and the paper's random
-disturbance asks for a new tilt of up to ±0.25 rad every 0.1 s. With the 30° tilt limit, and
-the torque left to the mixer at hover, a tilt change of 0.5 rad takes about 0.14 s on the
-default airframe, so asking for f much above 10 rad/s on x and y saturates the attitude loop,
-and it limit-cycles (measured at f = 25).
+*What limits f.* The sample rate: the discretisation is exact, so the observer is right at
+any f, but its estimate acts one interval late, a phase lag of f·T at the observer's own
+bandwidth. At the 250 Hz position loop, f = 80 rad/s (the default on z, 5x under the paper's
+disturbance) costs 0.32 rad (18°); keep f·T well below 1. Noise: the rate's increment is
+divided by b·T, so noise on v is amplified up to 2/(b·T) before F, which leaves about
+(f·T/π)² of it at the sample rate: the estimate's noise grows as f². The simulation has none;
+a real vehicle does. For x and y, the vehicle's authority: to cancel q_x the vehicle must
+tilt by -q_x, and the paper's random disturbance asks for a new tilt of up to ±0.25 rad every
+0.1 s. With the torque left to the mixer at hover, a tilt change of 0.5 rad takes about
+0.14 s on the default airframe, so asking for f much above 10 rad/s on x and y saturates the
+attitude loop, and it limit-cycles (measured at f = 25). At a fifth of that disturbance
+(50 mg) the vehicle has the authority, and f = 50 gives x and y a 6-9x smaller error.
 """
 
 from __future__ import annotations

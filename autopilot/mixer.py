@@ -10,10 +10,13 @@ as far as needed, to give roll and pitch their torque; they are scaled only when
 of every rotor's range is not enough. Yaw gets whatever remains. No rotor is ever asked for
 less than 0 or more than omega_max.
 
-Why it matters here: scaling roll and pitch scales the reference-rate part of the attitude D
-term with them, and without it the Table I cascade fails Routh-Hurwitz on x
-(``attitude.py``). A heavy vehicle (mass +30 %) under the paper's disturbance saturates
-often enough, thrust first, for x to limit-cycle; attitude first, it holds x and sinks a
+Why it matters here: the Table I attitude loop is stiff. Its D term on the error rate carries
+the reference rate, which holds -k_x^d·g·theta, so it asks for about 80 N per rad of tilt, and
+the rotors give about 2.3 N at hover. Saturated, the loop's effective gain falls with the size
+of the demand, and the linear x cascade goes unstable when the inner loop's gain falls below
+about 0.06 of its design value. A heavy vehicle (mass +30 %) under the paper's disturbance has
+little headroom above the collective and saturates that deeply, thrust first, and x
+limit-cycles. Attitude first, the collective gives way, x holds, and the vehicle sinks a
 little instead.
 """
 

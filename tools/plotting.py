@@ -43,14 +43,7 @@ def plot_steps(results: Sequence[StepResult], path: str | Path, title: str) -> P
             fontsize=9,
         )
         ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize=8, loc="lower right")
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, axes, title, path)
 
 
 def plot_compare(
@@ -72,6 +65,11 @@ def plot_compare(
         ax.set_ylabel(f"{a.axis} [{UNITS[a.axis]}]")
         ax.set_title(", ".join(parts), fontsize=9)
         ax.grid(True, alpha=0.3)
+    return _finish(plt, fig, axes, title, path)
+
+
+def _finish(plt, fig, axes, title: str, path: str | Path) -> Path:
+    """Legend, time label and title; save and close."""
     axes[0, 0].legend(fontsize=8, loc="lower right")
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(title, fontsize=10)

@@ -170,13 +170,7 @@ class Rows:
         data = self.read()
         order = np.argsort(data["sample"], kind="stable")
         data = {k: v[order] for k, v in data.items()}
-        tmp = self.csv_path.with_name(self.csv_path.name + ".tmp")
-        with open(tmp, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(self.columns)
-            for row in zip(*(data[c] for c in self.columns), strict=True):
-                w.writerow([_fmt(v, c) for v, c in zip(row, self.columns, strict=True)])
-        os.replace(tmp, self.csv_path)
+        self._rewrite(data)
         if self.path.suffix == ".parquet":
             import pyarrow as pa
             import pyarrow.parquet as pq
@@ -193,14 +187,20 @@ class Rows:
             if all(i in have for i in range(a, b)):
                 keep.update(range(a, b))
         mask = np.array([int(s) in keep for s in data["sample"]], dtype=bool)
+        self._rewrite({k: v[mask] for k, v in data.items()})
+        return keep
+
+    def _rewrite(self, data: dict[str, np.ndarray]) -> None:
+        """Replace the CSV with these rows, atomically: a crash leaves the old or the new."""
         tmp = self.csv_path.with_name(self.csv_path.name + ".tmp")
         with open(tmp, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(self.columns)
-            for row in zip(*(data[c][mask] for c in self.columns), strict=True):
+            for row in zip(*(data[c] for c in self.columns), strict=True):
                 w.writerow([_fmt(v, c) for v, c in zip(row, self.columns, strict=True)])
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, self.csv_path)
-        return keep
 
 
 def _fmt(v, column: str = "") -> str:

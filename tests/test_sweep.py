@@ -98,6 +98,17 @@ def test_inputs_do_not_depend_on_chunks_order_or_sample_count():
     assert not np.array_equal(other_seed.inputs()["SIM_MASS_SCALE"], whole["SIM_MASS_SCALE"])
 
 
+def test_a_seed_per_flight_unless_the_file_fixes_one():
+    fixed = sweep_config.parse({**SMALL, "params": {"DIST_KIND": 3, "DIST_SEED": 42}})
+    assert "DIST_SEED" not in fixed.inputs()  # the fixed seed is kept for every flight
+    kinds = sweep_config.parse(
+        {**SMALL, "params": {}, "sample": {**SMALL["sample"], "DIST_KIND": {"choice": [0, 3]}}}
+    )
+    assert len(set(kinds.inputs()["DIST_SEED"])) == 60
+    calm = sweep_config.parse({**SMALL, "params": {}})
+    assert "DIST_SEED" not in calm.inputs()
+
+
 def test_slices_across_stream_blocks_equal_the_whole():
     big = small(samples=9000, chunk=1000)
     whole = big.inputs()

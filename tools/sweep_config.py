@@ -132,8 +132,9 @@ class SweepConfig:
     @property
     def input_names(self) -> tuple[str, ...]:
         names = [n for d in self.distributions for n in d.names]
-        if "DIST_SEED" not in names and self.fixed.get("DIST_KIND", 0) == 3:
-            names.append("DIST_SEED")
+        random_kind = self.fixed.get("DIST_KIND", 0) == 3 or "DIST_KIND" in names
+        if random_kind and "DIST_SEED" not in names and "DIST_SEED" not in self.fixed:
+            names.append("DIST_SEED")  # else every random flight would share one sequence
         return tuple(names)
 
     def inputs(self, start: int = 0, stop: int | None = None) -> dict[str, np.ndarray]:

@@ -158,11 +158,26 @@ class Rows:
             os.fsync(f.fileno())
 
     def read(self) -> dict[str, np.ndarray]:
+        """The rows written so far, as float columns. Parsed in blocks into arrays, so memory
+        is about that of the numbers (8 bytes each), not of Python rows; a torn line is
+        skipped."""
+        blocks, buf = [], []
         with open(self.csv_path, newline="") as f:
-            r = csv.reader(f)
-            header = next(r)
-            rows = [row for row in r if len(row) == len(header)]
-        data = np.array(rows, dtype=float).reshape(-1, len(header))
+            header = f.readline().rstrip("\r\n").split(",")
+            for line in f:
+                parts = line.rstrip("\r\n").split(",")
+                if len(parts) != len(header):
+                    continue
+                try:
+                    buf.append([float(p) for p in parts])
+                except ValueError:
+                    continue
+                if len(buf) == 4096:
+                    blocks.append(np.array(buf))
+                    buf = []
+        if buf:
+            blocks.append(np.array(buf))
+        data = np.concatenate(blocks) if blocks else np.empty((0, len(header)))
         return {c: data[:, i] for i, c in enumerate(header)}
 
     def finish(self) -> dict[str, np.ndarray]:

@@ -331,11 +331,11 @@ def _dask(connection: _Cluster, config: SweepConfig, todo):
     client = connection.client
     tag = f"sweep-{config.digest()}-{uuid.uuid4().hex[:8]}"
     try:
-        threads = [w["nthreads"] for w in client.scheduler_info()["workers"].values()]
-        per_task = max(1, min(threads)) if threads else 1
+        # One core per task: a worker runs as many chunks at once as it has threads, and the
+        # kernel releases the GIL, so threads and processes both fill the cores.
         futures = [
             client.submit(
-                run_chunk, task_of(config, a, b, per_task), key=f"{tag}-{a}", pure=False, retries=3
+                run_chunk, task_of(config, a, b, 1), key=f"{tag}-{a}", pure=False, retries=3
             )
             for a, b in todo
         ]

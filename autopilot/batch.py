@@ -23,7 +23,8 @@ import numba
 import numpy as np
 
 from autopilot.cascade import Reference
-from autopilot.compensator import DisturbanceObserver
+from autopilot.compensator import DisturbanceObserver, channels, position_inputs
+from autopilot.gains import Limits
 from autopilot.params import GAIN_NAMES, ParameterSet
 from autopilot.position import hover_acceleration
 from autopilot.simulation import disturbance_config, plant_airframe
@@ -80,8 +81,7 @@ def pack(
     for j in range(6):
         s[OBS + 3 * j] = x0[6 + j]
     a_x, a_y = hover_acceleration(x0)
-    tilt = math.cos(x0[3]) * math.cos(x0[4])
-    s[U_THEN : U_THEN + 3] = (a_x / G, a_y / G, nominal.hover_thrust * tilt - nominal.mass * G)
+    s[U_THEN : U_THEN + 3] = position_inputs(x0, a_x, a_y, nominal.hover_thrust, nominal.mass)
     q = np.zeros(N_PARAM)
     q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
     q[GAINS : GAINS + 12] = [p[n] for n in GAIN_NAMES]
@@ -122,17 +122,9 @@ def pack(
     )
     pos_dt = (rate // p["POS_RATE_HZ"]) / rate
     att_dt = (rate // p["ATT_RATE_HZ"]) / rate
-    n = nominal
-    for j, (f, b, dt) in enumerate(
-        (
-            (p["COMP_XY_F"] if p["COMP_XY"] else 0.0, G, pos_dt),
-            (p["COMP_XY_F"] if p["COMP_XY"] else 0.0, G, pos_dt),
-            (p["COMP_Z_F"] if p["COMP_Z"] else 0.0, 1.0 / n.mass, pos_dt),
-            (p["COMP_ATT_F"] if p["COMP_ATT"] else 0.0, n.arm_length / n.Ixx, att_dt),
-            (p["COMP_ATT_F"] if p["COMP_ATT"] else 0.0, n.arm_length / n.Iyy, att_dt),
-            (p["COMP_ATT_F"] if p["COMP_ATT"] else 0.0, 1.0 / n.Izz, att_dt),
-        )
-    ):
+    lim = Limits.from_params(p)
+    observers = channels(lim.comp_xy, lim.comp_z, lim.comp_att, nominal, pos_dt, att_dt)
+    for j, (_, f, b, dt) in enumerate(observers):
         if f > 0:
             obs = DisturbanceObserver(f, b, dt)
             (a11, a12), (a21, a22) = obs.ad
@@ -297,8 +289,7 @@ def _position(s, p, t):
     q_x = q_y = q_z = dq_x = dq_y = 0.0
     C = COMP
     if p[C] or p[C + 2 * N_COMP] or p[C + 3 * N_COMP]:  # Cascade.update_position's observers
-        u_mean = (0.0, 0.0, 0.0)
-        u_now = (
+        u_now = (  # compensator.position_inputs
             a_x / G,
             a_y / G,
             s[APPLIED] * math.cos(x[3]) * math.cos(x[4]) - p[NOMINAL + 0] * G,

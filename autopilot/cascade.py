@@ -7,16 +7,15 @@ call. The controller knows only the *nominal* airframe, never the plant's scaled
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from autopilot.attitude import attitude_pd
-from autopilot.compensator import DisturbanceObserver
+from autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from autopilot.gains import Gains, Limits
 from autopilot.mixer import mix
 from autopilot.position import collective_thrust, hover_acceleration, tilt_references
 from autopilot.shaping import AxisShaper, ShaperLimits
-from sitl.airframe import Airframe, G
+from sitl.airframe import Airframe
 from sitl.dynamics import rotor_inputs
 
 
@@ -116,8 +115,7 @@ class Cascade:
             obs = self._compensator()
             # x, y: the tilt (x'' = g(A_x + q_x), eq. 4) is measured, so its mean over the
             # interval is that of both ends; z: the vertical part of the applied thrust.
-            u_now = (a_x / G, a_y / G, self._applied[0] * math.cos(x[3]) * math.cos(x[4])
-                     - self.airframe.mass * G)  # fmt: skip
+            u_now = position_inputs(x, a_x, a_y, self._applied[0], self.airframe.mass)
             u_mean = [0.5 * (a + b) for a, b in zip(self._u_then, u_now, strict=True)]
             self._u_then = u_now
             if lim.comp_xy:
@@ -178,25 +176,16 @@ class Cascade:
         if config != self._observer_config:
             self._observer_config = config
             self._observers = {}
-            for name, f, b, dt in (
-                ("x", lim.comp_xy, G, self.pos_dt), ("y", lim.comp_xy, G, self.pos_dt),
-                ("z", lim.comp_z, 1.0 / af.mass, self.pos_dt),
-                ("roll", lim.comp_att, af.arm_length / af.Ixx, self.att_dt),
-                ("pitch", lim.comp_att, af.arm_length / af.Iyy, self.att_dt),
-                ("yaw", lim.comp_att, 1.0 / af.Izz, self.att_dt),
-            ):  # fmt: skip
+            for name, f, b, dt in channels(*config[:3], af, self.pos_dt, self.att_dt):
                 if f > 0:
                     self._observers[name] = DisturbanceObserver(f, b, dt)
             self._observers_fresh = True
         if self._observers_fresh:
             self._observers_fresh = False
-            self._applied = (af.hover_thrust, 0.0, 0.0, 0.0) if not self._applied else self._applied
             x = self._last_state
             # at the measured rates, with zero estimates
             start = {"x": x[6], "y": x[7], "z": x[8], "roll": x[9], "pitch": x[10], "yaw": x[11]}
             for name, o in self._observers.items():
                 o.reset(start[name])
-            a_x, a_y = hover_acceleration(x)
-            self._u_then = (a_x / G, a_y / G, self._applied[0] * math.cos(x[3]) * math.cos(x[4])
-                            - af.mass * G)  # fmt: skip
+            self._u_then = position_inputs(x, *hover_acceleration(x), self._applied[0], af.mass)
         return self._observers

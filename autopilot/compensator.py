@@ -46,6 +46,36 @@ from __future__ import annotations
 
 import math
 
+from sitl.airframe import Airframe, G
+
+CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+def channels(
+    comp_xy: float, comp_z: float, comp_att: float, af: Airframe, pos_dt: float, att_dt: float
+) -> list[tuple[str, float, float, float]]:
+    """(name, f [rad/s], b, dt [s]) of each observer in ``CHANNELS`` order; f = 0 is off.
+
+    b is the nominal input gain of eq. (4): y'' = b(u + q).
+    """
+    return [
+        ("x", comp_xy, G, pos_dt),  # x'' = g(A_x + q_x)
+        ("y", comp_xy, G, pos_dt),
+        ("z", comp_z, 1.0 / af.mass, pos_dt),  # z'' = (u + q_z)/m
+        ("roll", comp_att, af.arm_length / af.Ixx, att_dt),  # phi'' = L/Ix (u_phi + q_phi)
+        ("pitch", comp_att, af.arm_length / af.Iyy, att_dt),
+        ("yaw", comp_att, 1.0 / af.Izz, att_dt),
+    ]
+
+
+def position_inputs(
+    x, a_x: float, a_y: float, thrust: float, mass: float
+) -> tuple[float, float, float]:
+    """Inputs of the x, y, z observers now: the tilts A_x = a_x/g, A_y = a_y/g [rad] of the
+    hover model's acceleration (``position.hover_acceleration``) and the vertical part of the
+    applied thrust beyond the nominal weight [N]."""
+    return a_x / G, a_y / G, thrust * math.cos(x[3]) * math.cos(x[4]) - mass * G
+
 
 class DisturbanceObserver:
     """One channel y'' = b(u + q). ``update(v, u)`` returns (q_hat, q_hat'): the estimate in the

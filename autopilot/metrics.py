@@ -7,6 +7,16 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+# The metrics reports and sweeps print, in their order (fields of StepMetrics).
+METRIC_NAMES = (
+    "percent_error",
+    "settling_time_s",
+    "overshoot_pct",
+    "rise_time_s",
+    "rms_error",
+    "steady_rms_error",
+)
+
 
 @dataclass(frozen=True)
 class StepMetrics:

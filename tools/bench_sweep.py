@@ -49,19 +49,16 @@ def run_sweep_bench(samples: int, cluster_samples: int, max_workers: int) -> int
             f"would take {per_100k:.0f} s ({verdict} {TARGET_S:.0f} s)"
         )
         try:
-            from distributed import Client, LocalCluster
+            from distributed import LocalCluster
         except ImportError:
             print("cluster: dask distributed is not installed (pip install 'quad-sitl[cluster]')")
             return 0
         print(f"LocalCluster, single-threaded workers, {cluster_samples} flights, chunk 250:")
         base = None
         for n in range(1, max_workers + 1):
-            with (
-                LocalCluster(
-                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
-                ) as cluster,
-                Client(cluster),
-            ):
+            with LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as cluster:
                 warm = campaign(250 * n, 250)
                 sweep(warm, tmp / f"warm{n}.csv", cluster.scheduler_address, show_progress=False)
                 t0 = time.perf_counter()

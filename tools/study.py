@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from autopilot.experiment import POSITION_AXES, StepResult, fly_step
+from autopilot.metrics import METRIC_NAMES
 from autopilot.params import ParameterSet
 from tools.progress import Progress
 
@@ -217,19 +218,7 @@ def write_outputs(rows: list[Row], out: Path) -> list[Path]:
 
 
 def markdown_table(records: list[dict[str, object]]) -> str:
-    head = [
-        "case",
-        "axis",
-        "kp",
-        "kd",
-        "percent_error",
-        "settling_time_s",
-        "overshoot_pct",
-        "rise_time_s",
-        "rms_error",
-        "steady_rms_error",
-        "paper_table_ii",
-    ]
+    head = ["case", "axis", "kp", "kd", *METRIC_NAMES, "paper_table_ii"]
     lines = [
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),

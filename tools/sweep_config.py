@@ -49,18 +49,12 @@ from pathlib import Path
 
 import numpy as np
 
+from autopilot.metrics import METRIC_NAMES
 from autopilot.params import SPECS, ParameterError, ParameterSet
 
 AXES = ("x", "y", "z")
 KINDS = {"uniform": 2, "loguniform": 2, "normal": 2, "integers": 2, "choice": None, "grid": 3}
-METRICS = (
-    "percent_error",
-    "settling_time_s",
-    "overshoot_pct",
-    "rise_time_s",
-    "rms_error",
-    "steady_rms_error",
-)
+METRICS = METRIC_NAMES
 MAX_SAMPLES = 100_000_000
 BLOCK = 4096  # samples per seeded block of a distribution's stream
 # Parameters whose valid values depend on others (params.check_consistency): every sample's

@@ -169,6 +169,7 @@ def test_tlog_is_readable_by_mavlogdump_and_plots(vehicle, tmp_path):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.xdist_group("cores")  # measures the speedup
 def test_speedup_keeps_peer_timers_sane(vehicle):
     import time
 

@@ -132,6 +132,7 @@ def test_hostile_messages_never_reach_the_controllers(msgs):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("cores")  # measures the loop's timing
 def test_100k_datagrams_leave_the_vehicle_flying(tmp_path):
     from tools.selftest import fuzz
 

@@ -5,7 +5,7 @@ import pytest
 
 from tools.selftest import flood
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("cores")]
 
 
 def test_flood_neither_slows_the_loop_nor_starves_the_others(tmp_path):

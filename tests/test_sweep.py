@@ -1,4 +1,7 @@
-"""``quad-sitl sweep``: the campaign file, reproducibility, the rows, resume and Dask."""
+"""``quad-sitl sweep``: the campaign file, reproducibility, the rows, resume and Dask.
+
+Sweeps fly on every core, so the tests that fly them share the "cores" group with the
+timing measurements (pyproject.toml)."""
 
 import math
 import os
@@ -118,6 +121,7 @@ def test_slices_across_stream_blocks_equal_the_whole():
             np.testing.assert_array_equal(part[name], values[a:b], err_msg=name)
 
 
+@pytest.mark.xdist_group("cores")
 def test_a_row_is_the_flight_the_reference_simulation_flies():
     config = small(samples=4, chunk=4)
     rows = run_chunk(task_of(config, 0, 4))
@@ -130,6 +134,7 @@ def test_a_row_is_the_flight_the_reference_simulation_flies():
     assert rows["sample"] == [0, 1, 2, 3]
 
 
+@pytest.mark.xdist_group("cores")
 def test_a_diverging_flight_is_flagged_and_has_no_metrics():
     doc = {
         "scenario": {"axis": "x", "duration": 6.0, "samples": 2, "chunk": 2},
@@ -145,6 +150,7 @@ def test_a_diverging_flight_is_flagged_and_has_no_metrics():
 # -- rows, reproducibility and resume --------------------------------------------------------
 
 
+@pytest.mark.xdist_group("cores")
 def test_rows_are_the_same_whatever_the_chunk_size(tmp_path):
     a = sweep(small(chunk=60), tmp_path / "a.csv", show_progress=False)
     b = sweep(small(chunk=7), tmp_path / "b.csv", show_progress=False)
@@ -154,6 +160,7 @@ def test_rows_are_the_same_whatever_the_chunk_size(tmp_path):
     assert header[0] == "sample" and header[-1] == "diverged" and "SIM_MASS_SCALE" in header
 
 
+@pytest.mark.xdist_group("cores")
 def test_resume_refuses_another_campaign_and_redoes_a_torn_chunk(tmp_path):
     out = tmp_path / "r.csv"
     whole = tmp_path / "whole.csv"
@@ -169,6 +176,7 @@ def test_resume_refuses_another_campaign_and_redoes_a_torn_chunk(tmp_path):
     assert out.read_bytes() == whole.read_bytes()
 
 
+@pytest.mark.xdist_group("cores")
 @pytest.mark.slow
 def test_ctrl_c_keeps_finished_rows_and_resume_completes_them(tmp_path):
     cfg = tmp_path / "c.toml"
@@ -213,6 +221,7 @@ def cluster():
     c.close()
 
 
+@pytest.mark.xdist_group("cores")
 @pytest.mark.slow
 def test_a_local_cluster_gives_the_embedded_numbers(tmp_path, cluster):
     embedded = sweep(small(chunk=60), tmp_path / "e.csv", show_progress=False)
@@ -226,6 +235,7 @@ def test_a_local_cluster_gives_the_embedded_numbers(tmp_path, cluster):
     assert (tmp_path / "e.csv").read_bytes() == (tmp_path / "d.csv").read_bytes()
 
 
+@pytest.mark.xdist_group("cores")
 @pytest.mark.slow
 def test_a_lost_worker_s_chunks_are_flown_elsewhere(tmp_path, cluster):
     from distributed import Client
@@ -283,6 +293,7 @@ def test_cli_reports_a_bad_file_in_one_line(tmp_path):
     assert r.returncode == 2 and "no such file" in r.stderr
 
 
+@pytest.mark.xdist_group("cores")
 @pytest.mark.slow
 @pytest.mark.parametrize("example", EXAMPLES, ids=[p.stem for p in EXAMPLES])
 def test_the_example_campaigns_run(example, tmp_path):
@@ -296,6 +307,7 @@ def test_the_example_campaigns_run(example, tmp_path):
         assert (tmp_path / f"{example.stem}_map.png").stat().st_size > 10_000
 
 
+@pytest.mark.xdist_group("cores")
 def test_parquet_rows_equal_the_csv_rows(tmp_path):
     pq = pytest.importorskip("pyarrow.parquet")
     r = sweep(small(samples=30), tmp_path / "p.parquet", show_progress=False)

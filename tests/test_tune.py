@@ -16,12 +16,14 @@ def test_cases_cross_seeds_with_variations():
     assert any(c.get("SIM_MASS_SCALE") == 1.3 for c in cases)
 
 
+@pytest.mark.xdist_group("cores")  # the batch stepper on every core
 def test_tune_meets_a_reachable_specification_in_every_case():
     r = tune("x", settling=1.4, overshoot=3.0, show_progress=False)
     assert r.worst.settling_time_s <= 1.4 + 0.05 and r.worst.overshoot_pct <= 3.0 + 0.2
     assert r.worst.percent_error < 0.5
 
 
+@pytest.mark.xdist_group("cores")  # the batch stepper on every core
 def test_tune_prints_loadable_parameter_lines(tmp_path):
     r = run_cli(
         "tune", "--axis", "z", "--settling", "1.5", "--overshoot", "3", "--evaluations", "30"

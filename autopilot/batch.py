@@ -46,7 +46,8 @@ N_STATE = 65
 (REF, GAINS, LIM, NOMINAL, PLANT, RATES, DIST, COMP) = (0, 4, 16, 27, 31, 40, 43, 53)
 N_COMP = 9
 MIX = COMP + 6 * N_COMP  # 1: the mixer gives roll and pitch priority over thrust
-N_PARAM = MIX + 1
+SMOOTH_TILT = MIX + 1  # 1: position.limit_tilt's tanh; 0: its clamp
+N_PARAM = SMOOTH_TILT + 1
 
 
 @dataclass
@@ -139,6 +140,7 @@ def pack(
                 *obs.bd,
             )
     q[MIX] = p["MIX_PRIORITY"]
+    q[SMOOTH_TILT] = p["ATT_TILT_SMOOTH"]
     n_rows = math.floor(max(duration - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
     table = dist.table(n_rows) if cfg.kind == "random" and active else np.zeros((1, 6))
     return s, q, table
@@ -321,10 +323,15 @@ def _position(s, p, t):
     thetad_r = da * cpsi - db * spsi - phi_r * x[11]
     phid_r = da * spsi + db * cpsi + theta_r * x[11]
     m = p[L + 0]
-    if theta_r > m or theta_r < -m:
-        theta_r, thetad_r = math.copysign(m, theta_r), 0.0
-    if phi_r > m or phi_r < -m:
-        phi_r, phid_r = math.copysign(m, phi_r), 0.0
+    if p[SMOOTH_TILT]:  # position.limit_tilt
+        t_th, t_ph = math.tanh(theta_r / m), math.tanh(phi_r / m)
+        theta_r, thetad_r = m * t_th, (1.0 - t_th * t_th) * thetad_r
+        phi_r, phid_r = m * t_ph, (1.0 - t_ph * t_ph) * phid_r
+    else:
+        if theta_r > m or theta_r < -m:
+            theta_r, thetad_r = math.copysign(m, theta_r), 0.0
+        if phi_r > m or phi_r < -m:
+            phi_r, phid_r = math.copysign(m, phi_r), 0.0
     # position.collective_thrust
     u_z = -(g[4] * (x[2] - s[bz]) + g[5] * (x[8] - s[bz + 1])) - q_z
     if p[L + 3]:

@@ -34,12 +34,15 @@ bandwidth. At the 250 Hz position loop, f = 80 rad/s (the default on z, 5x under
 disturbance) costs 0.32 rad (18°); keep f·T well below 1. Noise: the rate's increment is
 divided by b·T, so noise on v is amplified up to 2/(b·T) before F, which leaves about
 (f·T/π)² of it at the sample rate: the estimate's noise grows as f². The simulation has none;
-a real vehicle does. For x and y, the vehicle's authority: to cancel q_x the vehicle must
-tilt by -q_x, and the paper's random disturbance asks for a new tilt of up to ±0.25 rad every
-0.1 s. With the torque left to the mixer at hover, a tilt change of 0.5 rad takes about
-0.14 s on the default airframe, so asking for f much above 10 rad/s on x and y saturates the
-attitude loop, and it limit-cycles (measured at f = 25). At a fifth of that disturbance
-(50 mg) the vehicle has the authority, and f = 50 gives x and y a 6-9x smaller error.
+a real vehicle does. For x and y, the vehicle's authority:
+to cancel q_x the vehicle must tilt by -q_x, and the paper's random disturbance asks for a new
+tilt of up to ±0.25 rad every 0.1 s, while the rotors' differential thrust around hover allows
+|theta''| <= 106 rad/s² (63 on a vehicle 30 % heavy with 20 % more inertia). Under it, f = 10
+gives x and y 1.4-2x less error on the nominal and the varied plants; f = 20-25 gives 2.4-2.8x
+on the nominal plant, but the heavy one limit-cycles (measured with the smooth tilt limit,
+position.limit_tilt). ``authority.py`` bounds what any controller could do there: 3.4 mm RMS
+on x even knowing each jump at once, against 13 mm here at f = 10. At 50 mg the vehicle has
+the authority: f = 35-50 gives x and y 5-9x.
 """
 
 from __future__ import annotations

@@ -47,6 +47,7 @@ class Limits:
     """What the paper leaves out and a real vehicle needs (README, "Beyond the paper")."""
 
     tilt_max: float = 0.5236  # rad, limit on |phi_r| and |theta_r|
+    smooth_tilt: bool = True  # the limit is tilt_max·tanh(r/tilt_max); False: a clamp
     thrust_min: float = 0.05  # fraction of maximum collective thrust
     thrust_max: float = 0.95  # fraction of maximum collective thrust
     attitude_first: bool = False  # mixer: move the collective to give roll and pitch room
@@ -64,6 +65,7 @@ class Limits:
     def from_params(cls, p: ParameterSet) -> Limits:
         return cls(
             tilt_max=p["ATT_TILT_MAX"],
+            smooth_tilt=bool(p["ATT_TILT_SMOOTH"]),
             thrust_min=p["THR_MIN"],
             thrust_max=p["THR_MAX"],
             attitude_first=bool(p["MIX_PRIORITY"]),

@@ -95,6 +95,15 @@ _SETTINGS = [
     ),
     _p("ATT_TILT_MAX", 0.5236, "rad", 0.01, 1.4, "limit on the position loop's tilt references"),
     _p(
+        "ATT_TILT_SMOOTH",
+        1,
+        "",
+        0,
+        1,
+        "tilt limit: 1 smooth, ATT_TILT_MAX·tanh(r/ATT_TILT_MAX), with its rate; 0 a clamp",
+        int,
+    ),
+    _p(
         "POS_SHAPE",
         1,
         "",

@@ -15,8 +15,9 @@ What is added to the paper's law, each visible in ``Limits``:
   random disturbance into theta_r' and did worse under the paper's disturbance.
 - *Heading.* Eq. (6) assumes yaw 0. The tilts are rotated by the current yaw so that POS_X acts
   on north and POS_Y on west/east at any heading; at yaw 0 this is exactly eq. (6).
-- *Tilt limit.* |theta_r|, |phi_r| <= tilt_max; a 1 m step asks for 13 rad otherwise. A limited
-  reference has zero rate.
+- *Tilt limit.* |theta_r|, |phi_r| < tilt_max; a 1 m step asks for 13 rad otherwise. By default
+  the limit is smooth, tilt_max·tanh(r/tilt_max), and the rate goes through it by the chain rule
+  (``limit_tilt`` says why); ``ATT_TILT_SMOOTH 0`` clamps, and a clamped reference has zero rate.
 - *Hover feed-forward and tilt compensation* on u_z: without m·g, eq. (6) hovers m·g/k_z^p
   below the reference (0.35 m on the default airframe).
 """
@@ -80,12 +81,29 @@ def tilt_references(
     phi_r = a * spsi + b * cpsi
     thetad_r = da * cpsi - db * spsi - phi_r * psid
     phid_r = da * spsi + db * cpsi + theta_r * psid
-    m = lim.tilt_max
-    if theta_r > m or theta_r < -m:
-        theta_r, thetad_r = math.copysign(m, theta_r), 0.0
-    if phi_r > m or phi_r < -m:
-        phi_r, phid_r = math.copysign(m, phi_r), 0.0
+    theta_r, thetad_r = limit_tilt(theta_r, thetad_r, lim.tilt_max, lim.smooth_tilt)
+    phi_r, phid_r = limit_tilt(phi_r, phid_r, lim.tilt_max, lim.smooth_tilt)
     return phi_r, theta_r, phid_r, thetad_r
+
+
+def limit_tilt(r: float, rd: float, m: float, smooth: bool) -> tuple[float, float]:
+    """A tilt reference ``r`` [rad] and its rate ``rd`` [rad/s] limited to ``m`` [rad].
+
+    The attitude D term acts on d(theta - theta_r)/dt, so it needs the reference's true rate
+    (attitude.py). With a clamp, a reference that crosses the band |r| < m between two position
+    ticks (13 rad/m of gain does that in one tick) reaches the attitude loop without the rate of
+    its jump. The jump then goes through Table I's overdamped attitude loop, whose slow pole is
+    at -3.2 rad/s: the tilt lags for a second, and x limit-cycles (a vehicle 30 % heavy, or the
+    compensator at 25 rad/s, under the paper's disturbance). ``m·tanh(r/m)`` has no band to
+    jump: its rate is the chain rule's, so the attitude loop sees every move it must make. It
+    costs gain at large references: 7 % at 0.25 rad, the paper's disturbance.
+    """
+    if smooth:
+        t = math.tanh(r / m)
+        return m * t, (1.0 - t * t) * rd
+    if r > m or r < -m:
+        return math.copysign(m, r), 0.0
+    return r, rd
 
 
 def collective_thrust(

@@ -31,6 +31,7 @@ CASES = [
         {"MIX_PRIORITY": 1, "SIM_MASS_SCALE": 1.4, "DIST_KIND": 3, "COMP_Z": 1},
         Reference(x=2.0, z=10.0),
     ),
+    ({"ATT_TILT_SMOOTH": 0, "DIST_KIND": 3}, Reference(x=1.5, y=1.0, z=10.0, psi=0.4)),
 ]
 DURATION = 4.0
 

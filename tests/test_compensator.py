@@ -10,6 +10,7 @@ from autopilot.compensator import DisturbanceObserver, zoh_double_pole
 from autopilot.experiment import fly_step, hover_state
 from autopilot.params import ParameterSet
 from autopilot.simulation import Simulation
+from tools.study import COMPENSATE, MILD_BANDWIDTH
 
 
 def _double_integrator(q, b=2.0, f=30.0, dt=0.004, steps=500, comp=True):
@@ -92,17 +93,11 @@ VARIATIONS = [
 ]
 
 
-SAMPLE = 0.005  # s: fly_step records every 5 ticks, so settling times are on a 5 ms grid
-
-
 def _no_longer(comp, plain):
-    """Settling time no longer, to the metric's resolution of one sample; NaN (never
-    settles) is longer than any time."""
+    """Settling time no longer; NaN (never settles) is longer than any time."""
     if math.isnan(plain.settling_time_s):
         return True
-    if math.isnan(comp.settling_time_s):
-        return False
-    return comp.settling_time_s <= plain.settling_time_s + SAMPLE + 1e-9
+    return not math.isnan(comp.settling_time_s) and comp.settling_time_s <= plain.settling_time_s
 
 
 @pytest.mark.parametrize("variation", VARIATIONS, ids=["nominal", "heavy+I", "heavy-I"])
@@ -120,22 +115,24 @@ def test_altitude_target_under_the_paper_disturbance_and_variations(variation):
 @pytest.mark.parametrize("variation", VARIATIONS, ids=["nominal", "heavy+I", "heavy-I"])
 def test_target_on_every_axis_where_the_vehicle_has_the_authority(axis, variation):
     """Issue 6's target on every position axis, at a 50 mg random disturbance (a fifth of the
-    paper's as read here) with the bandwidths at 50 (x, y) and 80 (z) rad/s. At 250 mg it
-    holds on z only: cancelling +-0.25 g on x and y needs more tilt authority than this
-    airframe has (autopilot/compensator.py)."""
+    paper's as read here). At 250 mg it holds on z only: cancelling +-0.25 g on x and y asks
+    for tilt accelerations beyond this airframe's (autopilot/compensator.py)."""
     var = {"DIST_KIND": 3, "DIST_MAG": 50.0, **variation}
-    comp = {"COMP_XY": 1, "COMP_XY_F": 50.0} if axis != "z" else {"COMP_Z": 1}
     plain = fly_step(axis, 1.0, 10.0, ParameterSet(var)).metrics
+    comp = {**COMPENSATE[axis], **MILD_BANDWIDTH[axis]}  # the reproduce study's comp_mild
     got = fly_step(axis, 1.0, 10.0, ParameterSet({**var, **comp})).metrics
     assert got.steady_rms_error * 5 < plain.steady_rms_error
     assert _no_longer(got, plain)
 
 
-def test_horizontal_compensation_helps_under_the_paper_disturbance():
-    """COMP_XY at its default bandwidth: x and y wander less under the random disturbance.
-    It is far from the 5x of issue 6: see autopilot/compensator.py on the tilt authority."""
+@pytest.mark.parametrize("variation", VARIATIONS, ids=["nominal", "heavy+I", "heavy-I"])
+def test_horizontal_compensation_helps_under_the_paper_disturbance(variation):
+    """COMP_XY at its default bandwidth, on all three plants: x and y wander less under the
+    paper's disturbance, and settle, where the PD alone does not (or no sooner). It is far from
+    the 5x of issue 6: see autopilot/compensator.py on the tilt authority."""
+    var = {"DIST_KIND": 3, **variation}
     for axis in ("x", "y"):
-        plain = fly_step(axis, 1.0, 10.0, ParameterSet({"DIST_KIND": 3})).metrics
-        comp = fly_step(axis, 1.0, 10.0, ParameterSet({"DIST_KIND": 3, "COMP_XY": 1})).metrics
+        plain = fly_step(axis, 1.0, 10.0, ParameterSet(var)).metrics
+        comp = fly_step(axis, 1.0, 10.0, ParameterSet({**var, "COMP_XY": 1})).metrics
         assert comp.steady_rms_error * 1.4 < plain.steady_rms_error
-        assert comp.settling_time_s <= 10.0
+        assert _no_longer(comp, plain)

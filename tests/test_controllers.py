@@ -8,14 +8,14 @@ from autopilot.attitude import attitude_pd, wrap_pi
 from autopilot.cascade import Cascade, Reference
 from autopilot.gains import Gains, Limits
 from autopilot.mixer import mix
-from autopilot.position import collective_thrust, hover_acceleration, tilt_references
+from autopilot.position import collective_thrust, hover_acceleration, limit_tilt, tilt_references
 from autopilot.shaping import AxisShaper, ShaperLimits
 from sitl.airframe import Airframe, G
 from sitl.dynamics import rotor_inputs
 
 AF = Airframe()
 GAINS = Gains()
-WIDE = Limits(tilt_max=1.4)
+WIDE = Limits(tilt_max=1.4, smooth_tilt=False)  # eq. (6) itself, never limited here
 
 
 def state(**kw):
@@ -59,10 +59,21 @@ def test_heading_rotation_keeps_gains_on_world_axes():
 
 
 def test_tilt_limit_clips_and_zeroes_the_rate():
-    lim = Limits(tilt_max=0.3)
+    lim = Limits(tilt_max=0.3, smooth_tilt=False)
     x = state(x=-1.0)
     _phi_r, theta_r, _, thetad_r = tilt_references(x, 0, 0, 0, 0, 0, 0, 0, 0, GAINS, lim)
     assert theta_r == 0.3 and thetad_r == 0.0
+
+
+def test_smooth_tilt_limit_is_tanh_and_carries_its_rate():
+    m = 0.3
+    for r in (-5.0, -0.4, -0.05, 0.0, 0.02, 0.29, 0.31, 13.0):
+        got, rate = limit_tilt(r, 2.0, m, True)
+        assert got == pytest.approx(m * math.tanh(r / m)) and abs(got) <= m
+        h = 1e-6  # the rate is the chain rule's: d/dt m·tanh(r(t)/m) at r' = 2
+        slope = (limit_tilt(r + h, 0.0, m, True)[0] - limit_tilt(r - h, 0.0, m, True)[0]) / (2 * h)
+        assert rate == pytest.approx(2.0 * slope, rel=1e-6, abs=1e-12)
+    assert limit_tilt(0.01, 1.0, m, True)[0] == pytest.approx(0.01, rel=1e-3)  # small: untouched
 
 
 def test_collective_thrust_feedforward_and_tilt_compensation():

@@ -78,3 +78,14 @@ def test_pm_of_a_pure_pd_on_a_double_integrator_is_analytic():
     w = z.crossover_rad_s
     assert abs(complex(13, 3 * w)) / (AF.mass * w * w) == pytest.approx(1.0, rel=2e-3)
     assert z.phase_margin_deg == pytest.approx(math.degrees(math.atan(3 * w / 13)), abs=0.2)
+
+
+def test_smooth_tilt_limit_keeps_a_heavy_vehicle_from_limit_cycling():
+    """Mass +30 %, inertia +20 % under the paper's disturbance: with the clamp the tilt
+    references cross the limit band between ticks without their rate, and x limit-cycles
+    (position.limit_tilt); with the smooth limit it holds within a few centimetres."""
+    heavy = {"DIST_KIND": 3, "SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2}
+    smooth = fly_step("x", 1.0, 10.0, ParameterSet(heavy)).metrics
+    clamp = fly_step("x", 1.0, 10.0, ParameterSet({**heavy, "ATT_TILT_SMOOTH": 0})).metrics
+    assert smooth.steady_rms_error < 0.05
+    assert clamp.steady_rms_error > 10 * smooth.steady_rms_error

@@ -16,7 +16,7 @@ Cases, all unit steps from hover on the nonlinear plant:
    the paper's disturbance, on the nominal plant (``comp_disturbed``) and on a plant the
    controller is not told about, mass +30 % and inertia +20 % (``varied``, ``comp_varied``,
    Fig. 7); and under a disturbance of 50 mg, where the vehicle has the authority to cancel
-   it, with the bandwidths raised to 50 and 80 rad/s (``mild``, ``comp_mild``).
+   it, with the bandwidths raised (``MILD_BANDWIDTH``; ``mild``, ``comp_mild``).
 """
 
 from __future__ import annotations
@@ -56,7 +56,10 @@ PAPER_KP = {"x": 30.0, "y": 30.0, "z": 35.0}
 VARIED = {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM_IZZ_SCALE": 1.2}
 COMPENSATE = {"x": {"COMP_XY": 1}, "y": {"COMP_XY": 1}, "z": {"COMP_Z": 1}}
 MILD = {"DIST_MAG": 50.0, **VARIED}
-MILD_BANDWIDTH = {"COMP_XY_F": 50.0, "COMP_Z_F": 80.0}
+# At 50 mg, per axis, the least bandwidth that gives 5x with settling no longer on the nominal
+# and both varied plants (a scan of f = 10-50: x is 5.3x at 25 and settles equal at 35; y is
+# 4.7x at 35). tests/test_compensator.py holds these to the target.
+MILD_BANDWIDTH = {"x": {"COMP_XY_F": 35.0}, "y": {"COMP_XY_F": 50.0}, "z": {"COMP_Z_F": 80.0}}
 
 
 @dataclass
@@ -152,7 +155,7 @@ def run_study(
             ("varied", {**disturbed, **VARIED}),
             ("comp_varied", {**disturbed, **VARIED, **comp}),
             ("mild", mild),
-            ("comp_mild", {**mild, **comp, **MILD_BANDWIDTH}),
+            ("comp_mild", {**mild, **comp, **MILD_BANDWIDTH[axis]}),
         ):
             r = _fly(axis, values, POSITION_DURATION, backend)
             rows.append(Row(case, axis, *g(axis, nominal), r))

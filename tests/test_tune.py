@@ -1,6 +1,7 @@
 """``quad-sitl tune``: robust gains that meet the specification, ready to load."""
 
 import math
+import re
 
 import pytest
 
@@ -20,6 +21,8 @@ def test_cases_cross_seeds_with_variations():
 def test_tune_meets_a_reachable_specification_in_every_case():
     r = tune("x", settling=1.4, overshoot=3.0, show_progress=False)
     assert r.worst.settling_time_s <= 1.4 + 0.05 and r.worst.overshoot_pct <= 3.0 + 0.2
+    if r.met:  # "met" may never be claimed for a worst case outside the specification
+        assert r.worst.settling_time_s <= 1.4 and r.worst.overshoot_pct <= 3.0
     assert r.worst.percent_error < 0.5
 
 
@@ -36,6 +39,7 @@ def test_tune_prints_loadable_parameter_lines(tmp_path):
         math.isfinite(v) for v in values.values()
     )
     assert "Table II" in r.stdout and "worst case achieved" in r.stdout
+    assert re.search(r"^specification met in every case: (yes|no)$", r.stdout, re.M)
 
 
 def test_tune_refuses_bad_input():

@@ -234,6 +234,8 @@ def markdown_table(records: list[dict[str, object]]) -> str:
         "which is missing is not known. `never`: the response does not stay inside ±2 %.\n"
         "`comp_*`: the robust compensator on the stepped loop; `varied`: mass +30 %, "
         "inertia +20 %, not told to the controller; `mild`: the same at 50 mg, with the "
-        "compensator's bandwidths at 50 (x, y) and 80 (z) rad/s.\n"
+        "compensator's bandwidths at "
+        + ", ".join(f"{next(iter(v.values())):g} ({a})" for a, v in MILD_BANDWIDTH.items())
+        + " rad/s.\n"
     )
     return "\n".join(lines) + "\n" + note

@@ -52,6 +52,7 @@ class TuneResult:
     cost: float
     evaluations: int
     cases: int
+    met: bool  # every case settles within the time and overshoots no more than allowed
 
 
 def _cases(axis: str, base: dict, seeds: int) -> list[dict]:
@@ -161,8 +162,13 @@ def tune(
     kp, kd = float(np.exp(v[0])), float(np.exp(v[1]))
     metrics = _fly(axis, cases, kp, kd)
     finite = [m for m in metrics if m is not None]
+    met = len(finite) == len(metrics) and all(_meets(m, settling, overshoot) for m in finite)
     return TuneResult(axis, kp, kd, _worst(finite) if finite else None, float(res.fun),
-                      evals[0], len(cases))  # fmt: skip
+                      evals[0], len(cases), met)  # fmt: skip
+
+
+def _meets(m: StepMetrics, settling: float, overshoot: float) -> bool:
+    return m.settling_time_s <= settling and m.overshoot_pct <= overshoot  # NaN: never settles
 
 
 def report(r: TuneResult, settling: float, overshoot: float, base: dict) -> str:
@@ -181,13 +187,21 @@ def report(r: TuneResult, settling: float, overshoot: float, base: dict) -> str:
         f"overshoot {w.overshoot_pct:.2f} %, steady RMS {w.steady_rms_error:.4f} m",
         f"paper Table II as printed for {r.axis}: {' '.join(map(str, PAPER_TABLE_II[r.axis]))} "
         "(k^p, k^d, percent error, settling time: one column lost in extraction)",
+        f"specification met in every case: {'yes' if r.met else 'no'}",
     ]  # fmt: skip
     at_limit = [
         n
         for n, v in ((kp_name, r.kp), (kd_name, r.kd))
         if v >= 0.99 * SPECS[n].maximum or v <= 1.01 * max(SPECS[n].minimum, 0.05)
     ]
-    if at_limit:
+    if at_limit and r.met:
+        lines.append(
+            f"note: {', '.join(at_limit)} ended at the edge of its range: the specification "
+            "is met, but the score still falls with more gain (the steady error of an "
+            "unmodelled mass, Δm·g/k^p, shrinks). A real vehicle's sensor noise would not "
+            "allow this much; the compensator (COMP_Z, COMP_XY) removes that error instead"
+        )
+    elif at_limit:
         lines.append(
             f"note: {', '.join(at_limit)} ended at the edge of its range: a PD alone "
             "cannot meet this in every case (an unmodelled mass leaves an offset of "

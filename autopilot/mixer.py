@@ -13,11 +13,13 @@ less than 0 or more than omega_max.
 Why it matters here: the Table I attitude loop is stiff. Its D term on the error rate carries
 the reference rate, which holds -k_x^d·g·theta, so it asks for about 80 N per rad of tilt, and
 the rotors give about 2.3 N at hover. Saturated, the loop's effective gain falls with the size
-of the demand, and the linear x cascade goes unstable when the inner loop's gain falls below
-about 0.06 of its design value. A heavy vehicle (mass +30 %) under the paper's disturbance has
-little headroom above the collective and saturates that deeply, thrust first, and x
-limit-cycles. Attitude first, the collective gives way, x holds, and the vehicle sinks a
-little instead.
+of the demand; the linear x cascade goes unstable when the inner loop's gain falls below about
+0.06 of its design value. Thrust first, a vehicle up to 1.4x as heavy as the controller
+believes still holds x under the paper's disturbance (with the smooth tilt limit of
+position.limit_tilt; the clamp limit-cycled from 1.1x). Beyond that, thrust first runs out of
+torque above the collective: 26 % of flights diverge at 1.4-1.6x against 0.6 % attitude first,
+where the collective gives way and the vehicle sinks a little instead
+(examples/sweeps/mass_mixer.toml).
 """
 
 from __future__ import annotations

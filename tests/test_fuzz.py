@@ -139,5 +139,17 @@ def test_100k_datagrams_leave_the_vehicle_flying(tmp_path):
     f = fuzz(tmp_path, n=100_000)
     print(f"\nfuzz: {f}")
     assert f["datagrams"] == 100_000 and f["crashes"] == 0
-    assert f["speedup_min"] > 0.95 and f["tick_mean_max_ms"] < 1.05  # the loop held its rate
+    assert f["held"], f  # the loop kept its rate (tools.selftest.loop_timing)
     assert f["answers"] and f["flies"]
+
+
+def test_a_stall_caught_up_holds_the_rate_and_a_lag_does_not():
+    from tools.selftest import loop_timing
+
+    stall = {"SPEEDUP": [1.0, 0.9, 1.1, 1.0], "CLOCK_ERR": [0.5, -98.0, 0.4, 0.6]}
+    assert loop_timing(stall)["held"] and loop_timing(stall)["speedup_min"] == 0.9
+    lag = {"SPEEDUP": [0.95] * 5, "CLOCK_ERR": [-50.0, -100.0, -150.0, -200.0, -250.0]}
+    assert not loop_timing(lag)["held"]
+    behind = {"SPEEDUP": [1.0, 1.0, 0.99], "CLOCK_ERR": [0.0, -60.0, -130.0]}
+    assert not loop_timing(behind)["held"]  # on rate on average, but it never caught up
+    assert not loop_timing({})["held"]  # no reports: nothing shows the loop ran

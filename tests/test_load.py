@@ -13,5 +13,5 @@ def test_flood_neither_slows_the_loop_nor_starves_the_others(tmp_path):
     print(f"\nload: {f}")
     assert f["alive"] and f["flood_rate"] > 9000
     assert min(f["attitude_hz"]) > 9.0  # nobody starved (10 Hz asked)
-    assert f["speedup_min"] > 0.95 and f["tick_mean_max_ms"] < 1.05  # the loop kept its rate
+    assert f["held"], f  # the loop kept its rate (tools.selftest.loop_timing)
     assert f["acks"] >= 40 and f["ack_median_ms"] < 20

@@ -17,6 +17,7 @@ it measured; the tests call the same functions and assert on the figures
 
 from __future__ import annotations
 
+import math
 import random
 import signal
 import socket
@@ -131,6 +132,28 @@ def hostile_datagrams(rng: np.random.Generator, n: int) -> list[bytes]:
     return out  # fmt: skip
 
 
+def loop_timing(loop: dict[str, list[float]]) -> dict[str, float]:
+    """The vehicle's per-second loop reports (NAMED_VALUE_FLOAT) over a run, summarised.
+
+    ``held`` is the claim "the loop kept its rate": over the run the simulated clock advanced
+    with the wall clock (mean speedup >= 0.97) and it ended on it (clock error above -100 ms).
+    The loop paces ticks on deadlines and catches up after a late one (mavlink_io/server.py),
+    so a stall of this shared VM dips one window's speedup and the next makes it up; a load
+    that really slows the loop drags the clock behind for good. The worst window is reported
+    beside it.
+    """
+    speedups = loop.get("SPEEDUP") or [0.0]
+    clock = loop.get("CLOCK_ERR") or [-math.inf]
+    mean = sum(speedups) / len(speedups)
+    return {
+        "speedup_mean": mean,
+        "speedup_min": min(speedups),
+        "tick_mean_max_ms": max(loop.get("LOOP_MEAN", [math.inf])),
+        "clock_err_last_ms": clock[-1],
+        "held": mean >= 0.97 and clock[-1] > -100.0,
+    }
+
+
 def _loop_values(m, into: dict[str, list[float]]) -> None:
     while (msg := m.recv_match(type="NAMED_VALUE_FLOAT", blocking=False)) is not None:
         into.setdefault(msg.name, []).append(msg.value)
@@ -162,8 +185,7 @@ def fuzz(state: Path, n: int = 100_000, seed: int = 2026) -> dict:
             "datagrams": n,
             "rate": n / wall,
             "crashes": 0 if alive else 1,
-            "speedup_min": min(loop.get("SPEEDUP", [0.0])),
-            "tick_mean_max_ms": max(loop.get("LOOP_MEAN", [float("inf")])),
+            **loop_timing(loop),
             "answers": pv is not None and pv.param_value == 13.0,
             "flies": alive and flies_a_step(m),
         }
@@ -228,8 +250,7 @@ def flood(state: Path, seconds: float = 5.0, rate: float = 10_000.0) -> dict:
         return {
             "flood_rate": sent[0] / wall,
             "attitude_hz": [n / wall for n in counts],
-            "speedup_min": min(loop.get("SPEEDUP", [0.0])),
-            "tick_mean_max_ms": max(loop.get("LOOP_MEAN", [float("inf")])),
+            **loop_timing(loop),
             "ack_median_ms": 1e3 * statistics.median(acks) if acks else float("inf"),
             "ack_max_ms": 1e3 * max(acks) if acks else float("inf"),
             "acks": len(acks),
@@ -339,21 +360,22 @@ def run_selftest() -> int:
         for name in ("fuzz", "flood", "kills", "forgeries"):
             (root / name).mkdir()
         f = fuzz(root / "fuzz")
-        good = f["crashes"] == 0 and f["speedup_min"] > 0.95 and f["answers"] and f["flies"]
+        good = f["crashes"] == 0 and f["held"] and f["answers"] and f["flies"]
         ok &= good
         print(
             f"1. fuzz: {f['datagrams']} datagrams at {f['rate']:.0f}/s, crashes {f['crashes']}, "
-            f"loop speedup >= {f['speedup_min']:.3f}, worst mean tick "
-            f"{f['tick_mean_max_ms']:.3f} ms; then answered {f['answers']}, flew a step "
+            f"loop speedup {f['speedup_mean']:.3f} (worst second {f['speedup_min']:.3f}), clock "
+            f"{f['clock_err_last_ms']:+.1f} ms; then answered {f['answers']}, flew a step "
             f"{f['flies']}  [{'ok' if good else 'FAIL'}]"
         )
         fl = flood(root / "flood")
-        good = fl["alive"] and fl["speedup_min"] > 0.95 and min(fl["attitude_hz"]) > 9
+        good = fl["alive"] and fl["held"] and min(fl["attitude_hz"]) > 9
         ok &= good
         print(
             f"2. flood: {fl['flood_rate']:.0f} msg/s; ATTITUDE per client "
-            f"{', '.join(f'{h:.1f}' for h in fl['attitude_hz'])} Hz; loop speedup >= "
-            f"{fl['speedup_min']:.3f}, worst mean tick {fl['tick_mean_max_ms']:.3f} ms; "
+            f"{', '.join(f'{h:.1f}' for h in fl['attitude_hz'])} Hz; loop speedup "
+            f"{fl['speedup_mean']:.3f} (worst second {fl['speedup_min']:.3f}), clock "
+            f"{fl['clock_err_last_ms']:+.1f} ms; "
             f"command ack median {fl['ack_median_ms']:.1f} ms, max {fl['ack_max_ms']:.1f} ms"
             f"  [{'ok' if good else 'FAIL'}]"
         )

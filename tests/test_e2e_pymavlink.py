@@ -171,6 +171,7 @@ def test_tlog_is_readable_by_mavlogdump_and_plots(vehicle, tmp_path):
 
 @pytest.mark.xdist_group("cores")  # measures the speedup
 def test_speedup_keeps_peer_timers_sane(vehicle):
+    import statistics
     import time
 
     v = vehicle("--quiet", "--speedup", "20", "--set", "FS_GCS_TIMEOUT=3")
@@ -197,7 +198,9 @@ def test_speedup_keeps_peer_timers_sane(vehicle):
             speedups.append(msg.value)
     wall = time.monotonic() - t0_wall
     assert (last_sim - t0_sim) / 1000 / wall == pytest.approx(20, rel=0.15)
-    assert speedups and speedups[-1] == pytest.approx(20, rel=0.1)
+    # The vehicle's own per-second report: the median, since one second of a stall of this
+    # shared VM can dip (16.5 once in CI) while the clock over the run above holds.
+    assert speedups and statistics.median(speedups) == pytest.approx(20, rel=0.1)
     assert n_att / 4.0 < 65  # 10 Hz simulated would be 200 Hz of wall time: capped near 50 Hz
     hb = wait_for(m, "HEARTBEAT", lambda h: h.get_srcSystem() == 1, 2)
     assert hb.custom_mode == 4, "the 1 Hz wall-clock ground station tripped the failsafe"

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.experiment import fly_step
+from autopilot.experiment import StepResult, fly_step
 from autopilot.metrics import StepMetrics, step_metrics
 from mavlink_io.links import free_udp_port
 
@@ -65,32 +65,37 @@ class GroundStation:
             0, self.m.target_system, 1, 1, mask, north, east, down, 0, 0, 0, 0, 0, 0, yaw, 0
         )
 
-    def drain(self) -> float:
-        """Read everything queued; the vehicle time [s] of the newest position sample."""
-        newest = 0.0
+    def drain(self) -> tuple[float, tuple[float, float, float, float]] | None:
+        """Read everything queued; the newest POSITION_TARGET_LOCAL_NED as (vehicle time [s],
+        (n, e, d [m], yaw [rad])), or None if none came."""
+        newest = None
         while True:
             msg = self.m.recv_match(blocking=False)
             if msg is None:
                 return newest
-            if msg.get_type() == "LOCAL_POSITION_NED":
-                newest = msg.time_boot_ms / 1000.0
+            if msg.get_type() == "POSITION_TARGET_LOCAL_NED":
+                newest = (msg.time_boot_ms / 1000.0, (msg.x, msg.y, msg.z, msg.yaw))
 
     def record(self, seconds: float) -> dict[str, list]:
-        """Position and attitude samples for ``seconds`` of wall time."""
-        out = {"t": [], "pos": [], "yaw_t": [], "yaw": []}
+        """Position, attitude and position-target samples for ``seconds`` of wall time."""
+        out = {"t": [], "pos": [], "yaw_t": [], "yaw": [], "target_t": [], "target": []}
+        kinds = ["LOCAL_POSITION_NED", "ATTITUDE", "POSITION_TARGET_LOCAL_NED"]
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
-            msg = self.m.recv_match(
-                type=["LOCAL_POSITION_NED", "ATTITUDE"], blocking=True, timeout=0.2
-            )
+            msg = self.m.recv_match(type=kinds, blocking=True, timeout=0.2)
             if msg is None:
                 continue
-            if msg.get_type() == "LOCAL_POSITION_NED":
-                out["t"].append(msg.time_boot_ms / 1000.0)
+            t = msg.time_boot_ms / 1000.0
+            kind = msg.get_type()
+            if kind == "LOCAL_POSITION_NED":
+                out["t"].append(t)
                 out["pos"].append((msg.x, msg.y, msg.z))
-            else:
-                out["yaw_t"].append(msg.time_boot_ms / 1000.0)
+            elif kind == "ATTITUDE":
+                out["yaw_t"].append(t)
                 out["yaw"].append(msg.yaw)
+            else:
+                out["target_t"].append(t)
+                out["target"].append((msg.x, msg.y, msg.z, msg.yaw))
         return out
 
     def wait(self, predicate, timeout: float, what: str) -> None:
@@ -107,6 +112,7 @@ def fly_demo(port: int, step_s: float, log=print) -> list[GroundStep]:
     M = gs.mavutil.mavlink
     gs.stream(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, STREAM_HZ)
     gs.stream(M.MAVLINK_MSG_ID_ATTITUDE, STREAM_HZ)
+    gs.stream(M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, STREAM_HZ)
     log("demo: GUIDED, arm, takeoff to 5 m")
     for cmd, params in ((176, (1, 4)), (400, (1,)), (22, (0, 0, 0, 0, 0, 0, HOVER_ALT))):
         result = gs.command(cmd, *params)
@@ -120,11 +126,13 @@ def fly_demo(port: int, step_s: float, log=print) -> list[GroundStep]:
         start = list(target)
         target[index] += delta
         log(f"demo: step {axis} by {abs(delta):g} {'rad' if axis == 'yaw' else 'm'}")
-        # The step time is the newest sample before the setpoint leaves: the vehicle applies
-        # it at its next tick, so the ground side knows it to one telemetry period.
-        t_step = gs.drain()
+        before = gs.drain()
         gs.setpoint(*target)
         rec = gs.record(step_s)
+        offline = fly_step(axis, 1.0, step_s)
+        if before is None:
+            raise RuntimeError("no POSITION_TARGET_LOCAL_NED from the vehicle before the step")
+        t_step = step_time(rec, index, before, offline)
         if axis == "yaw":
             t, y = np.array(rec["yaw_t"]), np.array(rec["yaw"])
         else:
@@ -133,8 +141,7 @@ def fly_demo(port: int, step_s: float, log=print) -> list[GroundStep]:
         t, y = t[keep] - t_step, y[keep]
         y0 = start[index]
         metrics = step_metrics(t, y, delta, y0=y0)
-        offline = fly_step(axis, 1.0, step_s).metrics
-        steps.append(GroundStep(axis, t, y - y0, delta, metrics, offline))
+        steps.append(GroundStep(axis, t, y - y0, delta, metrics, offline.metrics))
     log("demo: land")
     gs.command(21)
     deadline = time.monotonic() + 60
@@ -148,6 +155,45 @@ def fly_demo(port: int, step_s: float, log=print) -> list[GroundStep]:
             break
     log("demo: landed and disarmed")
     return steps
+
+
+START_M = 1e-3  # m the shaped reference moves before its start is timed
+
+
+def step_time(
+    rec: dict[str, list], index: int, before: tuple[float, tuple], offline: StepResult
+) -> float:
+    """The vehicle time [s] at which it took the step, from its POSITION_TARGET_LOCAL_NED.
+
+    Timed on the vehicle's clock, so neither the ground side's nor the vehicle's scheduling
+    moves it (on this shared VM a stall between reading and sending once shifted a
+    ground-timed step by 0.1 s). For a position step, the shaped reference leaves its old value
+    smoothly from ``before``, its last sample before the setpoint was sent: the step time is when
+    it has moved ``START_M``, interpolated between samples,
+    minus the time the offline flight's reference takes to move as far. For yaw the commanded
+    value jumps: midway between the last old sample and the first new one.
+    """
+    t0, values = before
+    old = values[index]
+    t = np.array([t0, *rec["target_t"]])
+    v = np.array([old, *(p[index] for p in rec["target"])])
+    if index == 3:
+        new = np.flatnonzero(np.abs(v - old) > 1e-3)
+        if len(new) == 0:
+            raise RuntimeError("could not see the yaw step in POSITION_TARGET_LOCAL_NED")
+        return float(0.5 * (t[new[0] - 1] + t[new[0]]))
+    return _crossing(t, np.abs(v - old)) - _crossing(
+        offline.trajectory.t,
+        np.abs(offline.trajectory.ref[:, 3 + index] - offline.trajectory.ref[0, 3 + index]),
+    )
+
+
+def _crossing(t: np.ndarray, moved: np.ndarray) -> float:
+    k = int(np.argmax(moved >= START_M))
+    if moved[k] < START_M or k == 0:
+        raise RuntimeError("could not see the step in the shaped reference")
+    f = (START_M - moved[k - 1]) / (moved[k] - moved[k - 1])
+    return float(t[k - 1] + f * (t[k] - t[k - 1]))
 
 
 def format_table(steps: list[GroundStep]) -> str:

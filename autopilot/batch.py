@@ -203,6 +203,32 @@ class BatchSimulation:
         return out, flags
 
 
+def fly_steps(
+    axis: str,
+    amplitude: float,
+    duration: float,
+    params: Sequence[dict],
+    airframe: Airframe | None = None,
+    every: int = 5,
+) -> dict[str, np.ndarray]:
+    """``experiment.fly_step`` for many parameter sets at once: a position step of
+    ``amplitude`` [m] on ``axis`` from hover, for ``duration`` [s], sampled every ``every``
+    ticks as ``fly_step`` records. Returns ``metrics.step_metrics_batch``'s arrays, shape
+    (len(params),), in the order given."""
+    from autopilot.experiment import hover_state
+    from autopilot.metrics import step_metrics_batch
+
+    column = {"x": 0, "y": 1, "z": 2}[axis]
+    hover = hover_state()
+    target = list(hover[:3])
+    target[column] += amplitude
+    ref = Reference(x=target[0], y=target[1], z=target[2])
+    batch = BatchSimulation([Case(ParameterSet(p), hover, ref) for p in params], duration, airframe)
+    Y, _ = batch.record(duration, every, column)
+    t = np.arange(Y.shape[0]) * every * batch.P[0, RATES + 2]
+    return step_metrics_batch(t, Y, amplitude, Y[0])
+
+
 @numba.njit(parallel=True, cache=True, nogil=True)
 def _advance_recording(S, P, D, n_rec, every, col, out, flags):
     for i in numba.prange(S.shape[0]):

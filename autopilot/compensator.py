@@ -34,15 +34,20 @@ bandwidth. At the 250 Hz position loop, f = 80 rad/s (the default on z, 5x under
 disturbance) costs 0.32 rad (18°); keep f·T well below 1. Noise: the rate's increment is
 divided by b·T, so noise on v is amplified up to 2/(b·T) before F, which leaves about
 (f·T/π)² of it at the sample rate: the estimate's noise grows as f². The simulation has none;
-a real vehicle does. For x and y, the vehicle's authority:
-to cancel q_x the vehicle must tilt by -q_x, and the paper's random disturbance asks for a new
-tilt of up to ±0.25 rad every 0.1 s, while the rotors' differential thrust around hover allows
-|theta''| <= 106 rad/s² (63 on a vehicle 30 % heavy with 20 % more inertia). Under it, f = 10
-gives x and y 1.4-2x less error on the nominal and the varied plants; f = 20-25 gives 2.4-2.8x
-on the nominal plant, but the heavy one limit-cycles (measured with the smooth tilt limit,
-position.limit_tilt). ``authority.py`` bounds what any controller could do there: 3.4 mm RMS
-on x even knowing each jump at once, against 13 mm here at f = 10. At 50 mg the vehicle has
-the authority: f = 35-50 gives x and y 5-9x.
+a real vehicle does.
+
+For x and y, the vehicle's authority: to cancel q_x the vehicle must tilt by -q_x, and the
+paper's random disturbance asks for a new tilt of up to ±0.25 rad every 0.1 s, while the
+rotors' differential thrust around hover allows |theta''| <= 106 rad/s² (63 on a vehicle 30 %
+heavy with 20 % more inertia). Over 16 disturbance seeds (tools/study.seed_rows), thrust first
+and f = 10, the median seed gains 1.2x on x and 1.45x on y on the nominal plant, and a heavy
+vehicle gets worse (0.8x, 0.44x): the tilt the compensation asks for takes torque the heavy
+vehicle has no room for above its collective. With the attitude-first mixer (MIX_PRIORITY 1)
+and f = 15 the median seed gains 1.5-1.7x, nominal or heavy, and none does worse. F's delay,
+2/f, is what is left: at f = 20 it is a whole 0.1 s interval of the disturbance, and a faster
+estimate asks for tilt changes the rotors cannot make. ``authority.py`` bounds what any
+controller could do there: 3.4 mm RMS on x even knowing each jump at once, where the best
+simulated flight leaves 8.9 mm. At 50 mg, f = 80 gives the median seed 5-6x on x and y.
 """
 
 from __future__ import annotations

@@ -5,8 +5,6 @@ import math
 import pytest
 
 from autopilot.authority import interval_cost, rms_lower_bound, tilt_acceleration_limit
-from autopilot.experiment import fly_step
-from autopilot.params import ParameterSet
 from sitl.airframe import Airframe, G
 
 
@@ -33,8 +31,14 @@ def test_default_airframe_limit():
     assert tilt_acceleration_limit(heavy) == pytest.approx(want)
 
 
+@pytest.mark.xdist_group("cores")  # the batch stepper on every core
 def test_no_simulated_controller_beats_the_bound():
+    from autopilot.batch import fly_steps
+
     bound = rms_lower_bound(tilt_acceleration_limit(Airframe()), 0.25, 10.0)
-    for extra in ({}, {"COMP_XY": 1}, {"COMP_XY": 1, "COMP_XY_F": 25.0}):
-        m = fly_step("x", 1.0, 10.0, ParameterSet({"DIST_KIND": 3, **extra})).metrics
-        assert m.steady_rms_error > bound
+    configs = ({}, {"COMP_XY": 1}, {"COMP_XY": 1, "COMP_XY_F": 25.0},
+               {"COMP_XY": 1, "COMP_XY_F": 20.0, "MIX_PRIORITY": 1})  # fmt: skip
+    cases = [{"DIST_KIND": 3, "DIST_SEED": s, **c} for c in configs for s in range(16)]
+    for axis in ("x", "y"):
+        steady = fly_steps(axis, 1.0, 10.0, cases)["steady_rms_error"]
+        assert steady.min() > bound, (axis, steady.min(), bound)

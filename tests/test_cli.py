@@ -100,6 +100,7 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
         "fig7_compensator.png",
         "metrics.csv",
         "metrics.md",
+        "compensator_seeds.md",
     ):
         assert (tmp_path / name).stat().st_size > 0
     csv = (tmp_path / "metrics.csv").read_text().splitlines()
@@ -110,8 +111,12 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
     rows = {(c[0], c[1]): dict(zip(head, c, strict=True)) for c in (x.split(",") for x in csv[1:])}
     steady = {k: float(v["steady_rms_error"]) for k, v in rows.items()}
     assert steady[("comp_varied", "z")] * 5 < steady[("varied", "z")]
-    for axis in ("x", "y", "z"):
-        assert steady[("comp_mild", axis)] * 5 < steady[("mild", axis)]
+    seeds = (tmp_path / "compensator_seeds.md").read_text().splitlines()
+    table = [line.split(" | ") for line in seeds if line.startswith("| paper") or
+             line.startswith("| 50 mg")]  # fmt: skip
+    assert len(table) == 3 * 3 + 2 * 2 + 3  # every condition on every axis it names
+    z_paper = [row for row in table if row[1] == "z" and row[0].startswith("| paper")]
+    assert len(z_paper) == 3 and all(float(row[4]) >= 5 and row[6] == "0/16 |" for row in z_paper)
 
 
 @pytest.mark.slow

@@ -80,12 +80,29 @@ def test_pm_of_a_pure_pd_on_a_double_integrator_is_analytic():
     assert z.phase_margin_deg == pytest.approx(math.degrees(math.atan(3 * w / 13)), abs=0.2)
 
 
-def test_smooth_tilt_limit_keeps_a_heavy_vehicle_from_limit_cycling():
-    """Mass +30 %, inertia +20 % under the paper's disturbance: with the clamp the tilt
-    references cross the limit band between ticks without their rate, and x limit-cycles
-    (position.limit_tilt); with the smooth limit it holds within a few centimetres."""
-    heavy = {"DIST_KIND": 3, "SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2}
-    smooth = fly_step("x", 1.0, 10.0, ParameterSet(heavy)).metrics
-    clamp = fly_step("x", 1.0, 10.0, ParameterSet({**heavy, "ATT_TILT_SMOOTH": 0})).metrics
-    assert smooth.steady_rms_error < 0.05
-    assert clamp.steady_rms_error > 10 * smooth.steady_rms_error
+HEAVY = {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM_IZZ_SCALE": 1.2}
+
+
+def _steady(axis, smooth, plant=None, mix=0, seeds=16):
+    """RMS error over the second half of a 1 m step, under the paper's disturbance, per seed."""
+    from autopilot.batch import fly_steps
+
+    cases = [
+        {"DIST_KIND": 3, "DIST_SEED": s, "ATT_TILT_SMOOTH": smooth, "MIX_PRIORITY": mix,
+         **(plant or {})} for s in range(seeds)
+    ]  # fmt: skip
+    return fly_steps(axis, 1.0, 10.0, cases)["steady_rms_error"]
+
+
+@pytest.mark.xdist_group("cores")  # the batch stepper on every core
+def test_smooth_tilt_limit_keeps_x_from_limit_cycling():
+    """Table I under the paper's disturbance, 16 seeds: with the clamp the tilt reference
+    crosses the band below the limit between ticks without its rate (position.limit_tilt),
+    and x limit-cycles in 5 seeds of the nominal plant and in all 16 of a vehicle 30 % heavy
+    (20 % more inertia). Smooth, the nominal plant holds x within 4 cm in every seed, and so
+    does the heavy one with the attitude-first mixer."""
+    assert (_steady("x", 0) > 0.1).sum() >= 3
+    assert _steady("x", 1).max() < 0.05
+    assert (_steady("x", 0, HEAVY) > 0.1).sum() >= 12
+    assert (_steady("x", 1, HEAVY) > 0.1).sum() <= 3  # thrust first still runs out, at times
+    assert _steady("x", 1, HEAVY, mix=1).max() < 0.05

@@ -17,6 +17,8 @@ Cases, all unit steps from hover on the nonlinear plant:
    controller is not told about, mass +30 % and inertia +20 % (``varied``, ``comp_varied``,
    Fig. 7); and under a disturbance of 50 mg, where the vehicle has the authority to cancel
    it, with the bandwidths raised (``MILD_BANDWIDTH``; ``mild``, ``comp_mild``).
+5. the same target over 16 disturbance seeds (``seed_rows``, ``compensator_seeds.md``) on the
+   batch stepper: one seed can mislead, and seed 0 flatters x and y.
 """
 
 from __future__ import annotations
@@ -55,11 +57,23 @@ PAPER_TABLE_II = {"x": (30, 5, 1), "y": (30, 1, 3), "z": (35, 2, 1)}
 PAPER_KP = {"x": 30.0, "y": 30.0, "z": 35.0}
 VARIED = {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM_IZZ_SCALE": 1.2}
 COMPENSATE = {"x": {"COMP_XY": 1}, "y": {"COMP_XY": 1}, "z": {"COMP_Z": 1}}
+VARIED_LIGHT = {**VARIED, "SIM_IXX_SCALE": 0.8, "SIM_IYY_SCALE": 0.8, "SIM_IZZ_SCALE": 0.8}
 MILD = {"DIST_MAG": 50.0, **VARIED}
-# At 50 mg, per axis, the least bandwidth that gives 5x with settling no longer on the nominal
-# and both varied plants (a scan of f = 10-50: x is 5.3x at 25 and settles equal at 35; y is
-# 4.7x at 35). tests/test_compensator.py holds these to the target.
-MILD_BANDWIDTH = {"x": {"COMP_XY_F": 35.0}, "y": {"COMP_XY_F": 50.0}, "z": {"COMP_Z_F": 80.0}}
+MILD_BANDWIDTH = {"COMP_XY_F": 80.0, "COMP_Z_F": 80.0}  # at 50 mg the rotors can follow
+ATTITUDE_FIRST = {"MIX_PRIORITY": 1, "COMP_XY_F": 15.0}  # the best found for x, y at 250 mg
+# Issue 6's target over many disturbance seeds: (name, axes, plant and disturbance, extra
+# compensator settings). One seed can mislead: seed 0 flatters x and y (2x where the median
+# is 1.2x).
+SEED_CONDITIONS = [
+    ("paper", POSITION_AXES, {}, {}),
+    ("paper, mass +30 %, inertia +20 %", POSITION_AXES, VARIED, {}),
+    ("paper, mass +30 %, inertia -20 %", POSITION_AXES, VARIED_LIGHT, {}),
+    ("paper, attitude first, f 15", ("x", "y"), {}, ATTITUDE_FIRST),
+    ("paper, mass +30 %, inertia +20 %, attitude first, f 15", ("x", "y"), VARIED,
+     ATTITUDE_FIRST),
+    ("50 mg, mass +30 %, inertia +20 %, f 80", POSITION_AXES, MILD, MILD_BANDWIDTH),
+]  # fmt: skip
+SEEDS = 16
 
 
 @dataclass
@@ -155,7 +169,7 @@ def run_study(
             ("varied", {**disturbed, **VARIED}),
             ("comp_varied", {**disturbed, **VARIED, **comp}),
             ("mild", mild),
-            ("comp_mild", {**mild, **comp, **MILD_BANDWIDTH[axis]}),
+            ("comp_mild", {**mild, **comp, **MILD_BANDWIDTH}),
         ):
             r = _fly(axis, values, POSITION_DURATION, backend)
             rows.append(Row(case, axis, *g(axis, nominal), r))
@@ -163,8 +177,11 @@ def run_study(
     return rows
 
 
-def write_outputs(rows: list[Row], out: Path) -> list[Path]:
-    """Figures as PNG, metrics as CSV and Markdown; returns the paths written."""
+def write_outputs(
+    rows: list[Row], out: Path, seeds: list[dict[str, object]] | None = None
+) -> list[Path]:
+    """Figures as PNG, metrics as CSV and Markdown, and the seed table of ``seed_rows`` as
+    ``compensator_seeds.md`` when given; returns the paths written."""
     from tools.plotting import plot_steps
 
     out.mkdir(parents=True, exist_ok=True)
@@ -217,7 +234,75 @@ def write_outputs(rows: list[Row], out: Path) -> list[Path]:
         w.writerows(records)
     md_path = out / "metrics.md"
     md_path.write_text(markdown_table(records))
-    return [*paths, csv_path, md_path]
+    written = [*paths, csv_path, md_path]
+    if seeds:
+        seed_path = out / "compensator_seeds.md"
+        seed_path.write_text(seed_markdown(seeds))
+        written.append(seed_path)
+    return written
+
+
+def seed_rows(
+    seeds: int = SEEDS,
+    conditions=SEED_CONDITIONS,
+    axes=POSITION_AXES,
+    base: dict[str, float] | None = None,
+) -> list[dict[str, object]]:
+    """Issue 6's target over ``seeds`` disturbance seeds (0 to seeds-1): per axis and
+    condition, the PD's and the compensated loop's median RMS error over the second half, the
+    least and the median of their ratio, and in how many seeds the compensated step settles
+    later (or never, where the PD settles). Flown on the batch stepper."""
+    import numpy as np
+
+    from autopilot.batch import fly_steps
+
+    out = []
+    for name, cond_axes, plant, extra in conditions:
+        for axis in (a for a in axes if a in cond_axes):
+            plain = [
+                {**(base or {}), **PAPER_DISTURBANCE, **plant, **{k: v for k, v in extra.items()
+                                                   if not k.startswith("COMP")},
+                 "DIST_SEED": s} for s in range(seeds)
+            ]  # fmt: skip
+            comp = [{**p, **COMPENSATE[axis], **extra} for p in plain]
+            a = fly_steps(axis, 1.0, POSITION_DURATION, plain)
+            b = fly_steps(axis, 1.0, POSITION_DURATION, comp)
+            ratio = a["steady_rms_error"] / b["steady_rms_error"]
+            sa, sb = a["settling_time_s"], b["settling_time_s"]
+            later = ~np.isnan(sa) & (np.isnan(sb) | (sb > sa))
+            out.append({
+                "condition": name,
+                "axis": axis,
+                "seeds": seeds,
+                "pd_median": float(np.median(a["steady_rms_error"])),
+                "comp_median": float(np.median(b["steady_rms_error"])),
+                "ratio_min": float(ratio.min()),
+                "ratio_median": float(np.median(ratio)),
+                "settles_later": int(later.sum()),
+            })  # fmt: skip
+    return out
+
+
+def seed_markdown(rows: list[dict[str, object]]) -> str:
+    lines = [
+        "| condition | axis | PD median RMS m | compensated median RMS m | ratio least | "
+        "ratio median | seeds settling later |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['condition']} | {r['axis']} | {r['pd_median']:.4f} | "
+            f"{r['comp_median']:.4f} | {r['ratio_min']:.2f} | {r['ratio_median']:.2f} | "
+            f"{r['settles_later']}/{r['seeds']} |"
+        )
+    note = (
+        "\nIssue 6's target over disturbance seeds 0 to "
+        f"{rows[0]['seeds'] - 1 if rows else 0}: RMS error over the second half of a 10 s unit "
+        "step, PD (Table I) against the compensator on the stepped loop; the target is a "
+        "ratio of at least 5 with no seed settling later. `attitude first, f 15`: "
+        "MIX_PRIORITY 1 and COMP_XY_F 15.\n"
+    )
+    return "\n".join(lines) + "\n" + note
 
 
 def markdown_table(records: list[dict[str, object]]) -> str:
@@ -234,8 +319,6 @@ def markdown_table(records: list[dict[str, object]]) -> str:
         "which is missing is not known. `never`: the response does not stay inside ±2 %.\n"
         "`comp_*`: the robust compensator on the stepped loop; `varied`: mass +30 %, "
         "inertia +20 %, not told to the controller; `mild`: the same at 50 mg, with the "
-        "compensator's bandwidths at "
-        + ", ".join(f"{next(iter(v.values())):g} ({a})" for a, v in MILD_BANDWIDTH.items())
-        + " rad/s.\n"
+        "compensator's bandwidths at 80 rad/s.\n"
     )
     return "\n".join(lines) + "\n" + note

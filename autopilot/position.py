@@ -95,9 +95,9 @@ def limit_tilt(r: float, rd: float, m: float, smooth: bool) -> tuple[float, floa
     its jump. The jump then goes through Table I's overdamped attitude loop, whose slow pole is
     at -3.2 rad/s: the tilt lags for a second, and x limit-cycles. Under the paper's
     disturbance that happened in 5 of 16 seeds on the nominal plant and in all 16 on a vehicle
-    30 % heavy (tests/test_stability.py). ``m·tanh(r/m)`` has no band to
-    jump: its rate is the chain rule's, so the attitude loop sees every move it must make. It
-    costs gain at large references: 7 % at 0.25 rad, the paper's disturbance.
+    30 % heavy (tests/test_stability.py). ``m·tanh(r/m)`` has no band to jump: its rate is the
+    chain rule's, so the attitude loop sees every move it must make. It costs gain at large
+    references: 7 % at 0.25 rad, the paper's disturbance.
     """
     if smooth:
         t = math.tanh(r / m)

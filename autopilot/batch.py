@@ -25,14 +25,17 @@ import numpy as np
 from autopilot.cascade import Reference
 from autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from autopilot.gains import Limits
+from autopilot.mixer import mix_speeds
 from autopilot.params import GAIN_NAMES, ParameterSet
 from autopilot.position import hover_acceleration
 from autopilot.simulation import disturbance_config, plant_airframe
 from sitl.airframe import Airframe, G
 from sitl.disturbance import KINDS, Disturbance
-from sitl.dynamics import nonlinear_accel
+from sitl.fast import RK4
 
-_accel = numba.njit(cache=True)(nonlinear_accel)
+# Inlined into the tick: called, the same step cost a fifth of the kernel's speed (measured).
+_rk4 = numba.njit(inline="always")(RK4["nonlinear"].py_func)
+_mix = numba.njit(cache=True)(mix_speeds)
 TWO_PI = 2.0 * math.pi
 
 # State columns: plant state, clipped rotor speeds, 3 shapers x (r, v, a, r_s, v_s),
@@ -100,7 +103,7 @@ def pack(
         8.0,
     )
     q[NOMINAL : NOMINAL + 4] = (nominal.mass, nominal.k_f, nominal.k_tau, nominal.omega_max)
-    q[PLANT : PLANT + 9] = (
+    q[PLANT : PLANT + 9] = (  # sitl.fast.airframe_vector's order, then omega_max
         plant.mass,
         plant.arm_length,
         plant.Ixx,
@@ -394,32 +397,9 @@ def _attitude(s, p, t):
         q_psi, _ = _observe(s, p, 5, x[11], s[APPLIED + 3])
         u_phi, u_theta, u_psi = u_phi - q_phi, u_theta - q_theta, u_psi - q_psi
     # mixer.mix on the nominal airframe
-    k_f, k_tau, w_max = p[NOMINAL + 1], p[NOMINAL + 2], p[NOMINAL + 3]
-    f_max = k_f * w_max**2
-    u_z = _clip(u_z, p[L + 1] * 4.0 * f_max, p[L + 2] * 4.0 * f_max)
-    base = 0.25 * u_z
-    room = min(base, f_max - base)
-    need = 0.5 * max(abs(u_phi), abs(u_theta))
-    if need > room and p[MIX]:
-        want = min(need, 0.5 * f_max)
-        base = min(max(base, want), f_max - want)
-        room = min(base, f_max - base)
-    if need > room:
-        sc = room / need
-        u_phi, u_theta = u_phi * sc, u_theta * sc
-    f1 = base + 0.5 * u_theta
-    f3 = base - 0.5 * u_theta
-    f2 = base + 0.5 * u_phi
-    f4 = base - 0.5 * u_phi
-    y = 0.25 * u_psi * k_f / k_tau
-    hi = min(f_max - max(f1, f3), f2, f4)
-    lo = max(-f1, -f3, f2 - f_max, f4 - f_max)
-    y = _clip(y, lo, hi)
-    inv_kf = 1.0 / k_f
-    w1 = math.sqrt(abs(f1 + y) * inv_kf)
-    w2 = math.sqrt(abs(f2 - y) * inv_kf)
-    w3 = math.sqrt(abs(f3 + y) * inv_kf)
-    w4 = math.sqrt(abs(f4 - y) * inv_kf)
+    w1, w2, w3, w4 = _mix(u_z, u_phi, u_theta, u_psi, p[NOMINAL + 1], p[NOMINAL + 2],
+                          p[NOMINAL + 3], p[L + 1], p[L + 2], p[MIX] != 0.0)  # fmt: skip
+    k_f, k_tau = p[NOMINAL + 1], p[NOMINAL + 2]
     if comp:  # what the mixer delivered, as sitl.dynamics.rotor_inputs computes it
         s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
         s[APPLIED] = k_f * (s1 + s2 + s3 + s4)
@@ -465,37 +445,9 @@ def _tick(s, p, d, q, x0, xs):
     if k % int(p[RATES + 1]) == 0:
         _attitude(s, p, t)
     _disturbance(p, d, t, q)
-    # plant.Plant.step: RK4 and the ground. sitl.fast's step would do, but its tuple round
-    # trip costs a quarter of the kernel's speed, so the four stages are written out here.
-    w = s[OMEGA : OMEGA + 4]
-    k_f, k_tau = p[PLANT + 6], p[PLANT + 7]
-    s1, s2, s3, s4 = w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]
-    u_z = k_f * (s1 + s2 + s3 + s4)
-    u_phi = k_f * (s2 - s4)
-    u_theta = k_f * (s1 - s3)
-    u_psi = k_tau * (s1 - s2 + s3 - s4)
-    om = w[0] - w[1] + w[2] - w[3]
-    m, L, Ixx, Iyy, Izz, J_R = (
-        p[PLANT],
-        p[PLANT + 1],
-        p[PLANT + 2],
-        p[PLANT + 3],
-        p[PLANT + 4],
-        p[PLANT + 5],
-    )
+    # plant.Plant.step: RK4 (sitl.fast's, in place: no tuple round trip) and the ground.
     x0[:] = s[X : X + 12]
-    k1 = _accel(x0, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
-    for i in range(12):
-        xs[i] = x0[i] + 0.5 * dt * k1[i]
-    k2 = _accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
-    for i in range(12):
-        xs[i] = x0[i] + 0.5 * dt * k2[i]
-    k3 = _accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
-    for i in range(12):
-        xs[i] = x0[i] + dt * k3[i]
-    k4 = _accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
-    for i in range(12):
-        s[X + i] = x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    _rk4(x0, s[OMEGA : OMEGA + 4], q, p[PLANT : PLANT + 8], dt, xs, s[X : X + 12])
     if s[X + 2] < 0.0 or (s[X + 2] == 0.0 and s[X + 8] < 0.0):
         psi = s[X + 5]
         s[X + 2 : X + 12] = 0.0

@@ -40,7 +40,25 @@ def mix(
     attitude_first: bool = False,
 ) -> tuple[float, float, float, float]:
     """Rotor speeds [rad/s] for the virtual inputs, with prioritised saturation."""
-    f_max = af.k_f * af.omega_max**2  # N, one rotor
+    return mix_speeds(u_z, u_phi, u_theta, u_psi, af.k_f, af.k_tau, af.omega_max,
+                      thrust_min, thrust_max, attitude_first)  # fmt: skip
+
+
+def mix_speeds(
+    u_z: float,
+    u_phi: float,
+    u_theta: float,
+    u_psi: float,
+    k_f: float,
+    k_tau: float,
+    omega_max: float,
+    thrust_min: float,
+    thrust_max: float,
+    attitude_first: bool,
+) -> tuple[float, float, float, float]:
+    """``mix`` on plain numbers (k_f [N·s²/rad²], k_tau [N·m·s²/rad²], omega_max [rad/s]),
+    so that the batch stepper compiles this same function with numba."""
+    f_max = k_f * omega_max**2  # N, one rotor
     lo_z, hi_z = thrust_min * 4.0 * f_max, thrust_max * 4.0 * f_max
     u_z = lo_z if u_z < lo_z else hi_z if u_z > hi_z else u_z
     base = 0.25 * u_z
@@ -60,11 +78,11 @@ def mix(
     f2 = base + 0.5 * u_phi
     f4 = base - 0.5 * u_phi
     # Yaw: +y on rotors 1 and 3, -y on 2 and 4, clipped to the headroom left.
-    y = 0.25 * u_psi * af.k_f / af.k_tau
+    y = 0.25 * u_psi * k_f / k_tau
     hi = min(f_max - max(f1, f3), f2, f4)
     lo = max(-f1, -f3, f2 - f_max, f4 - f_max)
     y = lo if y < lo else hi if y > hi else y
-    inv_kf = 1.0 / af.k_f
+    inv_kf = 1.0 / k_f
     # The clip above keeps every force in [0, f_max]; abs() only absorbs rounding below zero.
     return (
         math.sqrt(abs(f1 + y) * inv_kf),

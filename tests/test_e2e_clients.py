@@ -57,6 +57,19 @@ class MavproxyConsole:
             + "\n".join(line for _, line in self.lines[-30:])
         )
 
+    def poll_position(self, axis: str, done, timeout: float = 20.0) -> float:
+        """Ask for LOCAL_POSITION_NED once a second until ``done(value of axis)``; returns the
+        last value MAVProxy printed (0 if none)."""
+        rx = re.compile(rf"LOCAL_POSITION_NED.*\b{axis} : ([-\d.e]+)")
+        deadline = time.monotonic() + timeout
+        value = 0.0
+        while time.monotonic() < deadline and not done(value):
+            self.send("status LOCAL_POSITION_NED")
+            time.sleep(1.0)
+            values = [float(m.group(1)) for _, line in self.lines if (m := rx.search(line))]
+            value = values[-1] if values else 0.0
+        return value
+
     def close(self) -> None:
         if self.proc.poll() is None:
             self.proc.terminate()
@@ -90,17 +103,7 @@ def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
         time.sleep(1.5)  # MAVProxy refuses takeoff until a heartbeat shows the vehicle armed
         mp.send("takeoff 3")
         mp.wait(r"NAV_TAKEOFF: ACCEPTED", 10)
-        deadline = time.monotonic() + 20
-        z = 0.0
-        while time.monotonic() < deadline and z > -2.9:
-            mp.send("status LOCAL_POSITION_NED")
-            time.sleep(1.0)
-            zs = [
-                float(m.group(1))
-                for _, line in mp.lines
-                if (m := re.search(r"LOCAL_POSITION_NED.*\bz : ([-\d.e]+)", line))
-            ]
-            z = zs[-1] if zs else 0.0
+        z = mp.poll_position("z", lambda z: z < -2.9)
         assert z < -2.9, "MAVProxy did not see the vehicle climb to 3 m"
         # MAVProxy's guided sends DO_REPOSITION (COMMAND_INT): 2 m north, 3 m above home
         from mavlink_io.frames import Home
@@ -108,17 +111,7 @@ def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
         lat, lon, _ = Home().geodetic(2.0, 0.0, 0.0)
         mp.send(f"guided {lat:.8f} {lon:.8f} 3")
         mp.wait(r"DO_REPOSITION: ACCEPTED", 10)
-        deadline = time.monotonic() + 20
-        x = 0.0
-        while time.monotonic() < deadline and abs(x - 2.0) > 0.05:
-            mp.send("status LOCAL_POSITION_NED")
-            time.sleep(1.0)
-            xs = [
-                float(m.group(1))
-                for _, line in mp.lines
-                if (m := re.search(r"LOCAL_POSITION_NED.*\bx : ([-\d.e]+)", line))
-            ]
-            x = xs[-1] if xs else 0.0
+        x = mp.poll_position("x", lambda x: abs(x - 2.0) <= 0.05)
         assert abs(x - 2.0) <= 0.05, f"MAVProxy saw x = {x} after guided"
         assert not any("fence breach" in line for _, line in mp.lines)
     finally:

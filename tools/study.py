@@ -60,17 +60,18 @@ COMPENSATE = {"x": {"COMP_XY": 1}, "y": {"COMP_XY": 1}, "z": {"COMP_Z": 1}}
 VARIED_LIGHT = {**VARIED, "SIM_IXX_SCALE": 0.8, "SIM_IYY_SCALE": 0.8, "SIM_IZZ_SCALE": 0.8}
 MILD = {"DIST_MAG": 50.0, **VARIED}
 MILD_BANDWIDTH = {"COMP_XY_F": 80.0, "COMP_Z_F": 80.0}  # at 50 mg the rotors can follow
-ATTITUDE_FIRST = {"MIX_PRIORITY": 1, "COMP_XY_F": 15.0}  # the best found for x, y at 250 mg
-# Issue 6's target over many disturbance seeds: (name, axes, plant and disturbance, extra
-# compensator settings). One seed can mislead: seed 0 flatters x and y (2x where the median
-# is 1.2x).
+ATTITUDE_FIRST = {"MIX_PRIORITY": 1}
+F15 = {"COMP_XY_F": 15.0}  # with ATTITUDE_FIRST, the best found for x and y at 250 mg
+# Issue 6's target over many disturbance seeds: (name, axes, what both loops fly, the
+# compensator's settings beyond COMPENSATE). One seed can mislead: seed 0 flatters x and y
+# (2x where the median is 1.2x).
 SEED_CONDITIONS = [
     ("paper", POSITION_AXES, {}, {}),
     ("paper, mass +30 %, inertia +20 %", POSITION_AXES, VARIED, {}),
     ("paper, mass +30 %, inertia -20 %", POSITION_AXES, VARIED_LIGHT, {}),
-    ("paper, attitude first, f 15", ("x", "y"), {}, ATTITUDE_FIRST),
-    ("paper, mass +30 %, inertia +20 %, attitude first, f 15", ("x", "y"), VARIED,
-     ATTITUDE_FIRST),
+    ("paper, attitude first, f 15", ("x", "y"), ATTITUDE_FIRST, F15),
+    ("paper, mass +30 %, inertia +20 %, attitude first, f 15", ("x", "y"),
+     {**VARIED, **ATTITUDE_FIRST}, F15),
     ("50 mg, mass +30 %, inertia +20 %, f 80", POSITION_AXES, MILD, MILD_BANDWIDTH),
 ]  # fmt: skip
 SEEDS = 16
@@ -257,13 +258,11 @@ def seed_rows(
     from autopilot.batch import fly_steps
 
     out = []
-    for name, cond_axes, plant, extra in conditions:
+    for name, cond_axes, setup, extra in conditions:
         for axis in (a for a in axes if a in cond_axes):
             plain = [
-                {**(base or {}), **PAPER_DISTURBANCE, **plant, **{k: v for k, v in extra.items()
-                                                   if not k.startswith("COMP")},
-                 "DIST_SEED": s} for s in range(seeds)
-            ]  # fmt: skip
+                {**(base or {}), **PAPER_DISTURBANCE, **setup, "DIST_SEED": s} for s in range(seeds)
+            ]
             comp = [{**p, **COMPENSATE[axis], **extra} for p in plain]
             a = fly_steps(axis, 1.0, POSITION_DURATION, plain)
             b = fly_steps(axis, 1.0, POSITION_DURATION, comp)

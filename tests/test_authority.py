@@ -1,10 +1,20 @@
 """The lower bound on horizontal disturbance rejection (autopilot/authority.py)."""
 
 import math
+from dataclasses import replace
 
+import numpy as np
 import pytest
 
-from autopilot.authority import interval_cost, rms_lower_bound, tilt_acceleration_limit
+from autopilot.authority import (
+    _dual_optimum,
+    full_range_tilt_acceleration,
+    interval_cost,
+    long_run_bound,
+    rms_lower_bound,
+    tilt_acceleration_limit,
+    tilt_acceleration_rms,
+)
 from sitl.airframe import Airframe, G
 
 
@@ -31,14 +41,69 @@ def test_default_airframe_limit():
     assert tilt_acceleration_limit(heavy) == pytest.approx(want)
 
 
-@pytest.mark.xdist_group("cores")  # the batch stepper on every core
-def test_no_simulated_controller_beats_the_bound():
-    from autopilot.batch import fly_steps
+def test_z_first_and_full_range_limits():
+    af = Airframe()
+    assert tilt_acceleration_rms(af, z_peak=0.0) == pytest.approx(tilt_acceleration_limit(af))
+    # Thrust-to-weight 4: the collective stays below F_max/2, so the room is the collective's
+    # own, hover·(1 + d), whose RMS over d uniform on ±p is hover·sqrt(1 + p²/3).
+    strong = replace(af, omega_max=af.hover_omega * 2.0)
+    p = 0.25
+    want = tilt_acceleration_limit(strong) * math.sqrt(1 + p * p / 3)
+    assert tilt_acceleration_rms(strong, z_peak=p) == pytest.approx(want, rel=1e-5)
+    # On the default airframe hover sits near F_max/2, so any change of collective costs room.
+    assert tilt_acceleration_rms(af) < 0.9 * tilt_acceleration_limit(af)
+    f_max = af.k_f * af.omega_max**2
+    assert full_range_tilt_acceleration(af) == pytest.approx(af.arm_length * f_max / af.Iyy)
+    heavy = af.scaled(mass=1.3, Iyy=1.2)
+    assert full_range_tilt_acceleration(heavy) > 1.4 * tilt_acceleration_limit(heavy)
 
-    bound = rms_lower_bound(tilt_acceleration_limit(Airframe()), 0.25, 10.0)
+
+def test_long_run_bound_is_what_its_relaxed_policy_flies():
+    # At the dual's optimum the LQ policy's mean square x is the bound, and its RMS theta''
+    # is alpha (the constraints bind): fly it on the model of eq. (4) and compare.
+    alpha, peak, rate = 63.0, 0.25, 10.0
+    bound, lq, gains = _dual_optimum(alpha, peak, rate, 2e-3)
+    rng = np.random.default_rng(1)
+    state = np.zeros((256, 6))  # x, x', theta, theta', q, theta''
+    x2 = w2 = 0.0
+    for i in range(120):
+        state[:, 4] = rng.uniform(-peak, peak, len(state))
+        for k in range(lq.n):
+            state[:, 5] = -state[:, :5] @ gains[k]
+            if i >= 20:
+                x2 += float(np.einsum("ri,ij,rj->", state, lq.mx, state))
+                w2 += float(np.mean(state[:, 5] ** 2))
+            state[:, :5] = state @ lq.phi.T
+    flown = math.sqrt(x2 / (len(state) * 100 / rate))
+    assert flown == pytest.approx(bound, rel=0.03)
+    assert math.sqrt(w2 / (100 * lq.n)) == pytest.approx(alpha, rel=0.03)
+
+
+def test_long_run_bound_falls_with_authority_and_scales():
+    bounds = [long_run_bound(a, 0.25, 10.0, 2e-3) for a in (10.0, 63.0, 106.4, 1000.0)]
+    assert bounds == sorted(bounds, reverse=True) and bounds[-1] < 0.05 * bounds[0]
+    # Eq. (4) is linear: twice the disturbance with twice the authority is twice the error.
+    assert long_run_bound(2 * 63.0, 0.5, 10.0, 2e-3) == pytest.approx(2 * bounds[1], rel=1e-4)
+    # The step does not matter at this resolution.
+    assert long_run_bound(63.0, 0.25, 10.0, 1e-3) == pytest.approx(bounds[1], rel=1e-3)
+    # Carrying the state over is what the one-interval bound leaves out: short of authority,
+    # the long-run bound is far above it.
+    assert bounds[1] > 1.5 * rms_lower_bound(63.0, 0.25, 10.0)
+
+
+@pytest.mark.xdist_group("cores")  # the batch stepper on every core
+def test_no_simulated_controller_beats_the_bounds():
+    from autopilot.batch import fly_steps
+    from tools.study import VARIED
+
+    af = Airframe()
     configs = ({}, {"COMP_XY": 1}, {"COMP_XY": 1, "COMP_XY_F": 25.0},
                {"COMP_XY": 1, "COMP_XY_F": 20.0, "MIX_PRIORITY": 1})  # fmt: skip
-    cases = [{"DIST_KIND": 3, "DIST_SEED": s, **c} for c in configs for s in range(16)]
-    for axis in ("x", "y"):
-        steady = fly_steps(axis, 1.0, 10.0, cases)["steady_rms_error"]
-        assert steady.min() > bound, (axis, steady.min(), bound)
+    # Full range is the largest room any mixer can give, so these bounds hold for every one.
+    for plant, setup in ((af, {}), (af.scaled(mass=1.3, Ixx=1.2, Iyy=1.2, Izz=1.2), VARIED)):
+        alpha = full_range_tilt_acceleration(plant)
+        bound = max(rms_lower_bound(alpha, 0.25, 10.0), long_run_bound(alpha, 0.25, 10.0))
+        cases = [{"DIST_KIND": 3, "DIST_SEED": s, **setup, **c} for c in configs for s in range(16)]
+        for axis in ("x", "y"):
+            steady = fly_steps(axis, 1.0, 10.0, cases)["steady_rms_error"]
+            assert steady.min() > bound, (axis, steady.min(), bound)

@@ -117,6 +117,13 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
     assert len(table) == 3 * 3 + 2 * 2 + 3  # every condition on every axis it names
     z_paper = [row for row in table if row[1] == "z" and row[0].startswith("| paper")]
     assert len(z_paper) == 3 and all(float(row[4]) >= 5 and row[6] == "0/16 |" for row in z_paper)
+    # Beside it, the least error any controller could reach on x and y: on the heavy plant,
+    # with z given its thrust first, above what 5x asks for; with the collective free, below.
+    bounds = [line.split(" | ") for line in seeds if line.startswith(("| nominal", "| mass"))]
+    assert len(bounds) == 3 * 2
+    for row in (b for b in bounds if b[0] == "| mass +30 %, inertia +20 %"):
+        _, z_first, full = map(float, row[4].rstrip(" |").split(" / "))
+        assert z_first > float(row[3]) > full, row
 
 
 @pytest.mark.slow

@@ -111,7 +111,14 @@ def _json_num(v):
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from tools.study import markdown_table, run_study, seed_markdown, seed_rows, write_outputs
+    from tools.study import (
+        bound_markdown,
+        markdown_table,
+        run_study,
+        seed_markdown,
+        seed_rows,
+        write_outputs,
+    )
 
     base = _load_params(args).changed()
     rows = run_study(base, backend=args.backend)
@@ -119,6 +126,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     paths = write_outputs(rows, Path(args.out), seeds)
     print(markdown_table([r.record() for r in rows]))
     print(seed_markdown(seeds))
+    print(bound_markdown(seeds))
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
 

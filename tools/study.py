@@ -18,7 +18,8 @@ Cases, all unit steps from hover on the nonlinear plant:
    Fig. 7); and under a disturbance of 50 mg, where the vehicle has the authority to cancel
    it, with the bandwidths raised (``MILD_BANDWIDTH``; ``mild``, ``comp_mild``).
 5. the same target over 16 disturbance seeds (``seed_rows``, ``compensator_seeds.md``) on the
-   batch stepper: one seed can mislead, and seed 0 flatters x and y.
+   batch stepper: one seed can mislead, and seed 0 flatters x and y. Beside it, on x and y,
+   the least error any controller could reach (``bound_markdown``, autopilot/authority.py).
 """
 
 from __future__ import annotations
@@ -238,7 +239,7 @@ def write_outputs(
     written = [*paths, csv_path, md_path]
     if seeds:
         seed_path = out / "compensator_seeds.md"
-        seed_path.write_text(seed_markdown(seeds))
+        seed_path.write_text(seed_markdown(seeds) + "\n" + bound_markdown(seeds))
         written.append(seed_path)
     return written
 
@@ -300,6 +301,50 @@ def seed_markdown(rows: list[dict[str, object]]) -> str:
         "step, PD (Table I) against the compensator on the stepped loop; the target is a "
         "ratio of at least 5 with no seed settling later. `attitude first, f 15`: "
         "MIX_PRIORITY 1 and COMP_XY_F 15.\n"
+    )
+    return "\n".join(lines) + "\n" + note
+
+
+BOUND_PLANTS = {
+    "paper": "nominal",
+    "paper, mass +30 %, inertia +20 %": "mass +30 %, inertia +20 %",
+    "paper, mass +30 %, inertia -20 %": "mass +30 %, inertia -20 %",
+}  # seed condition -> authority.PLANTS
+
+
+def bound_markdown(rows: list[dict[str, object]], peak: float = 0.25, rate_hz: float = 10.0) -> str:
+    """What any controller could do on x and y (``autopilot.authority.long_run_bound``) beside
+    what issue 6's target asks of it: a fifth of the PD's median RMS in ``seed_rows`` ``rows``,
+    for the default airframe under a disturbance of ``peak`` [rad] at ``rate_hz`` [Hz]."""
+    from autopilot.authority import READINGS, bound_rows
+
+    bounds = {
+        (b["plant"], axis, b["collective"]): b["long_run"]
+        for axis in ("x", "y")
+        for b in bound_rows(axis, peak, rate_hz, one_interval=False, dt=2e-3)
+    }
+    lines = [
+        "| plant | axis | PD median RMS mm | 5x asks for mm | least possible mm, collective "
+        + " / ".join(READINGS) + " |",
+        "|---|---|---|---|---|",
+    ]  # fmt: skip
+    for r in rows:
+        plant = BOUND_PLANTS.get(str(r["condition"]))
+        if plant is None or r["axis"] == "z":
+            continue
+        least = " / ".join(f"{1000 * bounds[(plant, r['axis'], c)]:.2f}" for c in READINGS)
+        lines.append(
+            f"| {plant} | {r['axis']} | {1000 * r['pd_median']:.1f} | "
+            f"{200 * r['pd_median']:.2f} | {least} |"
+        )
+    note = (
+        "\nLeast possible: the long-run RMS no controller gets below on the model of eq. (4), "
+        "even one told each jump of q the instant it happens (autopilot/authority.py). "
+        "Collective: at hover; z first, giving z the thrust its disturbance needs, as the "
+        "default thrust-first mixer does; full range, moved wherever the tilt needs it, "
+        "whatever z needs. The bound is on the mean square over seeds, and one seed can be "
+        "luckier than the mean; but where the bound is above what 5x asks for, no "
+        "controller with that collective meets the target on a typical seed.\n"
     )
     return "\n".join(lines) + "\n" + note
 

@@ -111,19 +111,27 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
     rows = {(c[0], c[1]): dict(zip(head, c, strict=True)) for c in (x.split(",") for x in csv[1:])}
     steady = {k: float(v["steady_rms_error"]) for k, v in rows.items()}
     assert steady[("comp_varied", "z")] * 5 < steady[("varied", "z")]
-    seeds = (tmp_path / "compensator_seeds.md").read_text().splitlines()
+    seed_table, _, bound_table, _ = (tmp_path / "compensator_seeds.md").read_text().split("\n\n")
+    seeds = seed_table.splitlines()
     table = [line.split(" | ") for line in seeds if line.startswith("| paper") or
              line.startswith("| 50 mg")]  # fmt: skip
     assert len(table) == 3 * 3 + 2 * 2 + 3  # every condition on every axis it names
     z_paper = [row for row in table if row[1] == "z" and row[0].startswith("| paper")]
     assert len(z_paper) == 3 and all(float(row[4]) >= 5 and row[6] == "0/16 |" for row in z_paper)
     # Beside it, the least error any controller could reach on x and y: on the heavy plant,
-    # with z given its thrust first, above what 5x asks for; with the collective free, below.
-    bounds = [line.split(" | ") for line in seeds if line.startswith(("| nominal", "| mass"))]
-    assert len(bounds) == 3 * 2
-    for row in (b for b in bounds if b[0] == "| mass +30 %, inertia +20 %"):
-        _, z_first, full = map(float, row[4].rstrip(" |").split(" / "))
-        assert z_first > float(row[3]) > full, row
+    # out of reach with either mixer; on the nominal one, x is not excluded.
+    bounds = {
+        (row[0].lstrip("| "), row[1]): row
+        for row in (line.split(" | ") for line in bound_table.splitlines()[2:])
+    }
+    assert len(bounds) == 5 * 2
+    for (condition, _), row in bounds.items():
+        least, asks = float(row[5]), float(row[3])
+        if least != asks:  # a tie in the printed digits can go either way
+            assert (least > asks) == (row[6] == "out of reach |"), row
+        if condition.startswith("paper, mass +30 %, inertia +20 %"):
+            assert row[6] == "out of reach |", row
+    assert bounds[("paper", "x")][6] == "not excluded |"
 
 
 @pytest.mark.slow

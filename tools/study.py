@@ -305,18 +305,24 @@ def seed_markdown(rows: list[dict[str, object]]) -> str:
     return "\n".join(lines) + "\n" + note
 
 
-BOUND_PLANTS = {
-    "paper": "nominal",
-    "paper, mass +30 %, inertia +20 %": "mass +30 %, inertia +20 %",
-    "paper, mass +30 %, inertia -20 %": "mass +30 %, inertia -20 %",
-}  # seed condition -> authority.PLANTS
+BOUND_CONDITIONS = {
+    "paper": ("nominal", "z first"),
+    "paper, mass +30 %, inertia +20 %": ("mass +30 %, inertia +20 %", "z first"),
+    "paper, mass +30 %, inertia -20 %": ("mass +30 %, inertia -20 %", "z first"),
+    "paper, attitude first, f 15": ("nominal", "full range"),
+    "paper, mass +30 %, inertia +20 %, attitude first, f 15": (
+        "mass +30 %, inertia +20 %",
+        "full range",
+    ),
+}  # seed condition -> (authority.PLANTS key, the collective its mixer gives the tilt)
 
 
 def bound_markdown(rows: list[dict[str, object]], peak: float = 0.25, rate_hz: float = 10.0) -> str:
     """What any controller could do on x and y (``autopilot.authority.long_run_bound``) beside
-    what issue 6's target asks of it: a fifth of the PD's median RMS in ``seed_rows`` ``rows``,
-    for the default airframe under a disturbance of ``peak`` [rad] at ``rate_hz`` [Hz]."""
-    from autopilot.authority import READINGS, bound_rows
+    what issue 6's target asks of it, a fifth of the PD's median RMS, for each ``seed_rows``
+    row that ``BOUND_CONDITIONS`` names: the default airframe, scaled, under a disturbance of
+    ``peak`` [rad] at ``rate_hz`` [Hz]."""
+    from autopilot.authority import bound_rows
 
     bounds = {
         (b["plant"], axis, b["collective"]): b["long_run"]
@@ -324,27 +330,28 @@ def bound_markdown(rows: list[dict[str, object]], peak: float = 0.25, rate_hz: f
         for b in bound_rows(axis, peak, rate_hz, one_interval=False, dt=2e-3)
     }
     lines = [
-        "| plant | axis | PD median RMS mm | 5x asks for mm | least possible mm, collective "
-        + " / ".join(READINGS) + " |",
-        "|---|---|---|---|---|",
-    ]  # fmt: skip
+        "| condition | axis | PD median RMS mm | 5x asks for mm | collective | "
+        "least possible mm | 5x |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        plant = BOUND_PLANTS.get(str(r["condition"]))
+        plant, reading = BOUND_CONDITIONS.get(str(r["condition"]), (None, None))
         if plant is None or r["axis"] == "z":
             continue
-        least = " / ".join(f"{1000 * bounds[(plant, r['axis'], c)]:.2f}" for c in READINGS)
+        asks, least = 0.2 * float(r["pd_median"]), bounds[(plant, r["axis"], reading)]
         lines.append(
-            f"| {plant} | {r['axis']} | {1000 * r['pd_median']:.1f} | "
-            f"{200 * r['pd_median']:.2f} | {least} |"
+            f"| {r['condition']} | {r['axis']} | {1000 * r['pd_median']:.1f} | "
+            f"{1000 * asks:.2f} | {reading} | {1000 * least:.2f} | "
+            f"{'out of reach' if least > asks else 'not excluded'} |"
         )
     note = (
         "\nLeast possible: the long-run RMS no controller gets below on the model of eq. (4), "
-        "even one told each jump of q the instant it happens (autopilot/authority.py). "
-        "Collective: at hover; z first, giving z the thrust its disturbance needs, as the "
-        "default thrust-first mixer does; full range, moved wherever the tilt needs it, "
-        "whatever z needs. The bound is on the mean square over seeds, and one seed can be "
-        "luckier than the mean; but where the bound is above what 5x asks for, no "
-        "controller with that collective meets the target on a typical seed.\n"
+        "even one told each jump of q the instant it happens (autopilot/authority.py), with "
+        "the room its mixer leaves the tilt. Thrust first (the default), z first: the "
+        "collective cancels z's disturbance, as z's own target needs, and the tilt gets what "
+        "is left. Attitude first, full range: the collective moves wherever the tilt needs "
+        "it. The bound is on the mean square over seeds, and one seed can be luckier than "
+        "the mean: `out of reach` is for a typical seed.\n"
     )
     return "\n".join(lines) + "\n" + note
 

@@ -6,7 +6,8 @@ in parallel over vehicles. It is the fast path of ``autopilot.simulation.Simulat
 sweeps and benchmarks, and it is a second statement of the same laws: every line below
 mirrors one of ``position.py`` (eq. 6), ``attitude.py`` (eq. 7), ``mixer.py`` (eq. 2),
 ``shaping.py``, ``sitl/dynamics.py`` (eq. 1) and ``sitl/plant.py``, in the same arithmetic
-order, and ``tests/test_batch.py`` holds it to the reference case by case.
+order. ``tests/test_batch.py`` holds it, case by case, to ``Simulation`` flying the compiled
+plant step it shares, and ``tests/test_fast.py`` holds that step to the Python plant.
 
 Vehicles fly the horizontal position loop (position references, no attitude steps), armed,
 with the disturbance table precomputed from ``sitl.disturbance.Disturbance`` so the random
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from autopilot import mixer
 from autopilot.cascade import Reference
 from autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from autopilot.gains import Limits
@@ -29,9 +31,11 @@ from autopilot.mixer import mix_speeds
 from autopilot.params import GAIN_NAMES, ParameterSet
 from autopilot.position import hover_acceleration
 from autopilot.simulation import disturbance_config, plant_airframe
+from sitl import dynamics, fast
 from sitl.airframe import Airframe, G
 from sitl.disturbance import KINDS, Disturbance
 from sitl.fast import RK4
+from sitl.jit_cache import drop_stale
 
 # Inlined into the tick: called, the same step cost a fifth of the kernel's speed (measured).
 _rk4 = numba.njit(inline="always")(RK4["nonlinear"].py_func)
@@ -178,14 +182,20 @@ class BatchSimulation:
         every that many ticks, shape (n_records, N, 12)."""
         n = round(seconds / self.P[0, RATES + 2])
         if record_every <= 0:
-            _advance(self.S, self.P, self.D, n)
+            self._advance(n)
             return None
         out = []
         for _ in range(n // record_every):
             out.append(self.states.copy())
-            _advance(self.S, self.P, self.D, record_every)
+            self._advance(record_every)
         out.append(self.states.copy())
         return np.array(out)
+
+    def _advance(self, n: int) -> None:
+        # The recording kernel with one record: a second kernel would double the compile time
+        # (the tick is inlined into each), and the flags cost nothing measurable.
+        out, flags = np.empty((2, self.S.shape[0])), np.empty((self.S.shape[0], 2))
+        _advance_recording(self.S, self.P, self.D, 1, n, 0, out, flags)
 
     def record(self, seconds: float, every: int, column: int) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``seconds``, sampling one state column every ``every`` ticks, in one
@@ -252,13 +262,8 @@ def _advance_recording(S, P, D, n_rec, every, col, out, flags):
         flags[i, 1] = low
 
 
-@numba.njit(parallel=True, cache=True)
-def _advance(S, P, D, n):
-    for i in numba.prange(S.shape[0]):
-        # Scratch arrays per vehicle, not per tick: allocation was a third of a tick's cost.
-        q, x0, xs = np.zeros(6), np.empty(12), np.empty(12)
-        for _ in range(n):
-            _tick(S[i], P[i], D[i], q, x0, xs)
+# The kernel is built from the model, the RK4 and the mixer in their own files.
+drop_stale([_advance_recording], [dynamics.__file__, fast.__file__, mixer.__file__, __file__])
 
 
 @numba.njit(cache=True, inline="always")
@@ -368,12 +373,14 @@ def _position(s, p, t):
     if p[L + 4]:
         c = math.cos(x[3]) * math.cos(x[4])
         u_z /= max(c, 0.5)
-    s[TARGET : TARGET + 6] = (phi_r, theta_r, p[REF + 3], phid_r, thetad_r, u_z)
+    # One by one: a tuple assigned to a slice is built as an array first.
+    s[TARGET], s[TARGET + 1], s[TARGET + 2] = phi_r, theta_r, p[REF + 3]
+    s[TARGET + 3], s[TARGET + 4], s[TARGET + 5] = phid_r, thetad_r, u_z
     s[T_POS] = t
     s[HAS_T_POS] = 1.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _attitude(s, p, t):
     """cascade.Cascade.update_attitude: eq. (7) and the mixer; sets the rotor command."""
     x = s[X : X + 12]
@@ -413,28 +420,32 @@ def _attitude(s, p, t):
     s[OMEGA + 3] = _clip(w4, 0.0, wp)
 
 
-@numba.njit(cache=True)
+# Inlined, element by element: called every tick with slice copies, it cost a tenth of the
+# kernel (measured).
+@numba.njit(cache=True, inline="always")
 def _disturbance(p, d, t, q):
     """sitl.disturbance.Disturbance.value, into ``q``."""
     kind = p[DIST]
     t0, rate, freq = p[DIST + 7], p[DIST + 8], p[DIST + 9]
     if kind == 0 or t < t0:
-        q[:] = 0.0
-        return q
-    if kind == 1:
-        q[:] = p[DIST + 1 : DIST + 7]
+        for j in range(6):
+            q[j] = 0.0
+    elif kind == 1:
+        for j in range(6):
+            q[j] = p[DIST + 1 + j]
     elif kind == 2:
         sn = math.sin(2.0 * math.pi * freq * (t - t0))
-        for i in range(6):
-            q[i] = p[DIST + 1 + i] * sn
+        for j in range(6):
+            q[j] = p[DIST + 1 + j] * sn
     else:
-        k = math.floor((t - t0) * rate + 1e-9)
-        k = min(k, d.shape[0] - 1)
-        q[:] = d[k]
-    return q
+        k = min(math.floor((t - t0) * rate + 1e-9), d.shape[0] - 1)
+        for j in range(6):
+            q[j] = d[k, j]
 
 
-@numba.njit(cache=True)
+# Inlined into the vehicle loops: called, it cost a fifth of the kernel (measured). Inlining the
+# position and attitude updates too trips numba's parallel array analysis.
+@numba.njit(cache=True, inline="always")
 def _tick(s, p, d, q, x0, xs):
     """autopilot.simulation.Simulation.step, armed."""
     dt = p[RATES + 2]

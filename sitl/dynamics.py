@@ -15,7 +15,7 @@ Signals have a fixed order:
   q_phi, q_theta [N], q_psi [N·m]
 
 All functions here are pure: plain floats in, tuples out, no state and no clock.
-``sitl.fast`` compiles ``nonlinear_accel`` and ``linear_accel`` with numba, from this source.
+``sitl.fast`` compiles ``nonlinear_accel_trig`` and ``linear_accel`` with numba, from this source.
 """
 
 from __future__ import annotations
@@ -70,6 +70,20 @@ def nonlinear_accel(
 
     Scalar arguments in SI units (virtual inputs of eq. 2, airframe constants). Written in the
     subset of Python that numba compiles, so ``sitl.fast`` runs this very source.
+    """
+    phi, theta, psi = x[3], x[4], x[5]
+    return nonlinear_accel_trig(
+        x, math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi),
+        math.sin(psi), u_z, u_phi, u_theta, u_psi, Omega_R, q, m, L, Ixx, Iyy, Izz, J_R,
+    )  # fmt: skip
+
+
+def nonlinear_accel_trig(
+    x, cphi, sphi, cth, sth, cpsi, spsi, u_z, u_phi, u_theta, u_psi, Omega_R, q, m, L, Ixx, Iyy,
+    Izz, J_R,
+) -> tuple[float, ...]:  # fmt: skip
+    """``nonlinear_accel`` given the cosines and sines of phi, theta, psi: ``sitl.fast``'s RK4
+    carries them from stage to stage instead of calling sin and cos four times a step.
 
     Two signs differ from the paper's print of the theta line, which has
     ``phid*psid*(Ix - Iz)/Iy + J_R/Iy*phid*Omega_R``. Euler's equations give the cyclic
@@ -77,11 +91,7 @@ def nonlinear_accel(
     momentum ``-J_R*Omega_R*e_z`` gives gyroscopic torques ``(+J_R*Omega_R*q, -J_R*Omega_R*p)``;
     with the paper's signs rotational energy is not conserved. ``tests/test_plant.py`` pins this.
     """
-    phi, theta, psi = x[3], x[4], x[5]
     phid, thetad, psid = x[9], x[10], x[11]
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cpsi, spsi = math.cos(psi), math.sin(psi)
     a = u_z / m
     return (
         x[6],

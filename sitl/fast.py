@@ -1,28 +1,53 @@
 """Compiled plant step: the same equations, run by numba (imported only for this backend).
 
-The accelerations are ``sitl.dynamics.nonlinear_accel`` and ``linear_accel`` compiled from their
-Python source, so there is one statement of the model. What is written again here is the four
-lines of RK4 and of eq. (2), over arrays instead of tuples (``RK4``, which the batch stepper
-of ``autopilot/batch.py`` calls too); ``tests/test_fast.py`` holds this path to the reference
-case by case. Importing numba costs about a second, so only long runs
-(``quad-sitl bench``, ``--backend numba``) use it.
+The accelerations are ``sitl.dynamics.nonlinear_accel_trig`` and ``linear_accel`` compiled
+from their Python source, so there is one statement of the model. What is written again here
+is the four lines of RK4 and of eq. (2), over arrays instead of tuples (``RK4``, which the
+batch stepper of ``autopilot/batch.py`` calls too). The RK4 carries the attitude's cosines and
+sines from stage to stage by the addition formula (``_turn``) instead of calling sin and cos
+at each stage; the results agree with ``sitl.dynamics`` to rounding. ``tests/test_fast.py``
+holds this path to the reference case by case. Importing numba costs about a second, so only
+long runs (``quad-sitl bench``, ``--backend numba``) use it.
 """
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
+from sitl import dynamics
 from sitl.airframe import Airframe
-from sitl.dynamics import linear_accel, nonlinear_accel
+from sitl.dynamics import linear_accel, nonlinear_accel_trig
+from sitl.jit_cache import drop_stale
 
-_ACCEL = {
-    "nonlinear": numba.njit(cache=True)(nonlinear_accel),
-    "linear": numba.njit(cache=True)(linear_accel),
-}
+_NONLINEAR = numba.njit(cache=True, inline="always")(nonlinear_accel_trig)
+_LINEAR = numba.njit(cache=True, inline="always")(linear_accel)
 
 
-def _make_rk4(accel):
+@numba.njit(cache=True, inline="always")
+def _linear_trig(x, cphi, sphi, cth, sth, cpsi, spsi, u_z, u_phi, u_theta, u_psi, om, q, m, L,
+                 Ixx, Iyy, Izz, J_R):  # fmt: skip
+    """``linear_accel`` in ``nonlinear_accel_trig``'s signature: the hover model has no trig."""
+    return _LINEAR(x, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+
+
+@numba.njit(cache=True, inline="always")
+def _turn(a0, c0, s0, d):
+    """(cos, sin) of ``a0 + d`` from those of ``a0`` [rad]. An RK4 stage moves an angle by a
+    fraction of a step times its rate, so d is small: the addition formula with d's cosine and
+    sine by their series (truncated below 1e-18 for |d| <= 0.02) costs a few multiplies where
+    sin and cos cost a library call each, which was 40 % of the batch kernel (measured)."""
+    if abs(d) > 0.02:
+        return math.cos(a0 + d), math.sin(a0 + d)
+    d2 = d * d
+    cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0))
+    sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+    return c0 * cd - s0 * sd, s0 * cd + c0 * sd
+
+
+def _make_rk4(accel, trig):
     @numba.njit(cache=True)
     def rk4(x0, w, q, p, dt, xs, out):
         """One RK4 step of ``dt`` [s] from state ``x0`` (12,) with rotor speeds ``w`` (4,)
@@ -35,23 +60,42 @@ def _make_rk4(accel):
         u_psi = k_tau * (s1 - s2 + s3 - s4)
         om = w[0] - w[1] + w[2] - w[3]
         m, L, Ixx, Iyy, Izz, J_R = p[0], p[1], p[2], p[3], p[4], p[5]
-        k1 = accel(x0, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+        a, b, c = x0[3], x0[4], x0[5]  # phi, theta, psi at the step's start
+        ca = sa = cb = sb = cc = sc = 0.0
+        if trig:
+            ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+            cc, sc = math.cos(c), math.sin(c)
+        k1 = accel(x0, ca, sa, cb, sb, cc, sc, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy,
+                   Izz, J_R)  # fmt: skip
+        h = 0.5 * dt
         for i in range(12):
-            xs[i] = x0[i] + 0.5 * dt * k1[i]
-        k2 = accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+            xs[i] = x0[i] + h * k1[i]
+        c1, s1_ = _turn(a, ca, sa, h * k1[3]) if trig else (0.0, 0.0)
+        c2, s2_ = _turn(b, cb, sb, h * k1[4]) if trig else (0.0, 0.0)
+        c3, s3_ = _turn(c, cc, sc, h * k1[5]) if trig else (0.0, 0.0)
+        k2 = accel(xs, c1, s1_, c2, s2_, c3, s3_, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx,
+                   Iyy, Izz, J_R)  # fmt: skip
         for i in range(12):
-            xs[i] = x0[i] + 0.5 * dt * k2[i]
-        k3 = accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+            xs[i] = x0[i] + h * k2[i]
+        c1, s1_ = _turn(a, ca, sa, h * k2[3]) if trig else (0.0, 0.0)
+        c2, s2_ = _turn(b, cb, sb, h * k2[4]) if trig else (0.0, 0.0)
+        c3, s3_ = _turn(c, cc, sc, h * k2[5]) if trig else (0.0, 0.0)
+        k3 = accel(xs, c1, s1_, c2, s2_, c3, s3_, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx,
+                   Iyy, Izz, J_R)  # fmt: skip
         for i in range(12):
             xs[i] = x0[i] + dt * k3[i]
-        k4 = accel(xs, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy, Izz, J_R)
+        c1, s1_ = _turn(a, ca, sa, dt * k3[3]) if trig else (0.0, 0.0)
+        c2, s2_ = _turn(b, cb, sb, dt * k3[4]) if trig else (0.0, 0.0)
+        c3, s3_ = _turn(c, cc, sc, dt * k3[5]) if trig else (0.0, 0.0)
+        k4 = accel(xs, c1, s1_, c2, s2_, c3, s3_, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx,
+                   Iyy, Izz, J_R)  # fmt: skip
         for i in range(12):
             out[i] = x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
     return rk4
 
 
-RK4 = {name: _make_rk4(accel) for name, accel in _ACCEL.items()}
+RK4 = {"nonlinear": _make_rk4(_NONLINEAR, True), "linear": _make_rk4(_linear_trig, False)}
 
 
 def _make_step(rk4):
@@ -69,6 +113,7 @@ def _make_step(rk4):
 
 
 _STEP = {name: _make_step(rk4) for name, rk4 in RK4.items()}
+drop_stale([*RK4.values(), *_STEP.values()], [dynamics.__file__, __file__])
 
 
 def airframe_vector(af: Airframe) -> np.ndarray:

@@ -37,7 +37,11 @@ DURATION = 4.0
 
 
 def reference_run(params, ref, duration=DURATION):
-    sim = Simulation(ParameterSet(params), state=HOVER)
+    # The readable controller on the compiled plant step, which the kernel shares: some cases
+    # (COMP_ATT under a step on the attitude channels) turn a 1e-14 change of state into 5e-7
+    # over 4 s, so only the same arithmetic agrees at 1e-9. tests/test_fast.py holds the
+    # compiled step to the Python one.
+    sim = Simulation(ParameterSet(params), state=HOVER, backend="numba")
     for name in ("x", "y", "z", "psi"):
         setattr(sim.reference, name, getattr(ref, name))
     out = [sim.state]

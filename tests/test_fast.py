@@ -38,3 +38,23 @@ def test_full_step_identical_with_both_backends():
     a = fly_step("x", 1.0, 3.0, backend="python")
     b = fly_step("x", 1.0, 3.0, backend="numba")
     assert np.allclose(a.trajectory.x, b.trajectory.x, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("model", ["nonlinear", "linear"])
+def test_one_step_from_many_states(model):
+    # Attitude rates from slow to tumbling: the compiled RK4 turns its stage angles by the
+    # addition formula with a series below 0.02 rad a stage and calls sin and cos above it.
+    af = Airframe()
+    rng = np.random.default_rng(3)
+    a = Plant(af, model, backend="python")
+    b = Plant(af, model, backend="numba")
+    for rate in (0.1, 5.0, 30.0, 45.0, 200.0):  # rad/s; 40 at 1 kHz is the series' edge
+        for _ in range(40):
+            position = rng.normal(0, 1, 3) + np.array([0.0, 0.0, 5.0])
+            angles, velocity = rng.uniform(-3, 3, 3), rng.normal(0, 2, 3)
+            x = np.concatenate([position, angles, velocity, rng.uniform(-rate, rate, 3)])
+            w, q = rng.uniform(0, 880, 4), rng.normal(0, 0.1, 6)
+            a.state = b.state = tuple(x)
+            a.step(tuple(w), tuple(q))
+            b.step(tuple(w), tuple(q))
+            assert np.allclose(a.state, b.state, rtol=1e-13, atol=1e-13), (rate, x)

@@ -47,6 +47,20 @@ def _turn(a0, c0, s0, d):
     return c0 * cd - s0 * sd, s0 * cd + c0 * sd
 
 
+@numba.njit(cache=True, inline="always")
+def _stage(x0, k, f, xs, a, b, c, ca, sa, cb, sb, cc, sc, trig):
+    """An RK4 stage's state ``xs = x0 + f·k`` [f in s], and the cosines and sines of its phi,
+    theta, psi turned from those of ``x0``'s (a, b, c) when ``trig``."""
+    for i in range(12):
+        xs[i] = x0[i] + f * k[i]
+    if not trig:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    c1, s1 = _turn(a, ca, sa, f * k[3])
+    c2, s2 = _turn(b, cb, sb, f * k[4])
+    c3, s3 = _turn(c, cc, sc, f * k[5])
+    return c1, s1, c2, s2, c3, s3
+
+
 def _make_rk4(accel, trig):
     @numba.njit(cache=True)
     def rk4(x0, w, q, p, dt, xs, out):
@@ -68,25 +82,13 @@ def _make_rk4(accel, trig):
         k1 = accel(x0, ca, sa, cb, sb, cc, sc, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx, Iyy,
                    Izz, J_R)  # fmt: skip
         h = 0.5 * dt
-        for i in range(12):
-            xs[i] = x0[i] + h * k1[i]
-        c1, s1_ = _turn(a, ca, sa, h * k1[3]) if trig else (0.0, 0.0)
-        c2, s2_ = _turn(b, cb, sb, h * k1[4]) if trig else (0.0, 0.0)
-        c3, s3_ = _turn(c, cc, sc, h * k1[5]) if trig else (0.0, 0.0)
+        c1, s1_, c2, s2_, c3, s3_ = _stage(x0, k1, h, xs, a, b, c, ca, sa, cb, sb, cc, sc, trig)
         k2 = accel(xs, c1, s1_, c2, s2_, c3, s3_, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx,
                    Iyy, Izz, J_R)  # fmt: skip
-        for i in range(12):
-            xs[i] = x0[i] + h * k2[i]
-        c1, s1_ = _turn(a, ca, sa, h * k2[3]) if trig else (0.0, 0.0)
-        c2, s2_ = _turn(b, cb, sb, h * k2[4]) if trig else (0.0, 0.0)
-        c3, s3_ = _turn(c, cc, sc, h * k2[5]) if trig else (0.0, 0.0)
+        c1, s1_, c2, s2_, c3, s3_ = _stage(x0, k2, h, xs, a, b, c, ca, sa, cb, sb, cc, sc, trig)
         k3 = accel(xs, c1, s1_, c2, s2_, c3, s3_, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx,
                    Iyy, Izz, J_R)  # fmt: skip
-        for i in range(12):
-            xs[i] = x0[i] + dt * k3[i]
-        c1, s1_ = _turn(a, ca, sa, dt * k3[3]) if trig else (0.0, 0.0)
-        c2, s2_ = _turn(b, cb, sb, dt * k3[4]) if trig else (0.0, 0.0)
-        c3, s3_ = _turn(c, cc, sc, dt * k3[5]) if trig else (0.0, 0.0)
+        c1, s1_, c2, s2_, c3, s3_ = _stage(x0, k3, dt, xs, a, b, c, ca, sa, cb, sb, cc, sc, trig)
         k4 = accel(xs, c1, s1_, c2, s2_, c3, s3_, u_z, u_phi, u_theta, u_psi, om, q, m, L, Ixx,
                    Iyy, Izz, J_R)  # fmt: skip
         for i in range(12):

@@ -139,17 +139,35 @@ def nonlinear_dynamics(
 
     ``t`` is unused (the model is time-invariant) and kept for the ``f(t, x, ...)`` convention.
     """
-    u = rotor_inputs(omega, af)
-    return nonlinear_accel(x, *u, q, af.mass, af.arm_length, af.Ixx, af.Iyy, af.Izz, af.J_R)
+    return nonlinear_virtual(t, x, rotor_inputs(omega, af), q, af)
 
 
 def linear_dynamics(
     t: float, x: Sequence[float], omega: Sequence[float], q: Sequence[float], af: Airframe
 ) -> tuple[float, ...]:
     """``f(t, x, omega, q, af)``: derivative of the hover-linear model for rotor speeds."""
-    u = rotor_inputs(omega, af)
+    return linear_virtual(t, x, rotor_inputs(omega, af), q, af)
+
+
+def nonlinear_virtual(
+    t: float, x: Sequence[float], u: Sequence[float], q: Sequence[float], af: Airframe
+) -> tuple[float, ...]:
+    """``nonlinear_dynamics`` for the virtual inputs ``u`` of eq. (2) (``rotor_inputs``'
+    5-tuple). ``sitl.plant.Plant`` computes them once per command, not at every RK4 stage."""
+    phi, theta, psi = x[3], x[4], x[5]
+    return nonlinear_accel_trig(
+        x, math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi),
+        math.sin(psi), *u, q, af.mass, af.arm_length, af.Ixx, af.Iyy, af.Izz, af.J_R,
+    )  # fmt: skip
+
+
+def linear_virtual(
+    t: float, x: Sequence[float], u: Sequence[float], q: Sequence[float], af: Airframe
+) -> tuple[float, ...]:
+    """``linear_dynamics`` for the virtual inputs ``u`` of eq. (2)."""
     return linear_accel(x, *u, q, af.mass, af.arm_length, af.Ixx, af.Iyy, af.Izz, af.J_R)
 
 
 MODELS = {"nonlinear": nonlinear_dynamics, "linear": linear_dynamics}
+VIRTUAL_MODELS = {"nonlinear": nonlinear_virtual, "linear": linear_virtual}
 ACCELERATIONS = {"nonlinear": nonlinear_accel, "linear": linear_accel}

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from sitl.airframe import Airframe
-from sitl.dynamics import MODELS, N_STATES
+from sitl.dynamics import MODELS, N_STATES, VIRTUAL_MODELS, rotor_inputs
 from sitl.integrator import rk4_step
 
 LANDED_STATE = (0.0,) * N_STATES
@@ -41,7 +41,7 @@ class Plant:
         self.airframe = airframe
         self.model = model
         self.dt = 1.0 / rate_hz
-        self._f = MODELS[model]
+        self._f = VIRTUAL_MODELS[model]
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         self.backend = backend
@@ -57,6 +57,7 @@ class Plant:
             raise ValueError(f"state must have {N_STATES} entries, got {len(self.state)}")
         self.omega: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)  # rad/s, after clipping
         self._command: Sequence[float] | None = None
+        self._inputs = rotor_inputs(self.omega, airframe)
         self.last_impact_speed = 0.0  # m/s, vertical speed at the last touchdown
 
     @property
@@ -71,11 +72,11 @@ class Plant:
             self.omega = tuple(
                 0.0 if wi < 0.0 else w_max if wi > w_max else float(wi) for wi in omega
             )
-        w = self.omega
+            self._inputs = rotor_inputs(self.omega, self.airframe)  # eq. (2), held over steps
         if self._compiled is not None:
-            x = self._compiled(self.state, w, q)
+            x = self._compiled(self.state, self.omega, q)
         else:
-            x = rk4_step(self._f, t, self.state, self.dt, w, q, self.airframe)
+            x = rk4_step(self._f, t, self.state, self.dt, self._inputs, q, self.airframe)
         if x[2] < 0.0 or (x[2] == 0.0 and x[8] < 0.0):
             if x[8] < -0.05:
                 self.last_impact_speed = -x[8]

@@ -124,7 +124,7 @@ def long_run_bound(alpha: float, peak: float, rate_hz: float, dt: float = 1e-3) 
     Lagrangian dual, for any multipliers >= 0 (one per phase step of ``dt`` [s]), is a lower
     bound. This is the dual at its maximum. The LQ policy is the best of all policies, not
     only of linear ones: q's redraw is independent of the past and has zero mean. theta'' is
-    held over each ``dt``; at 1 and 2 ms the bound differs by 0.01 %, so a controller that
+    held over each ``dt``; at 1 and 2 ms the bound differs by 0.02 %, so a controller that
     moves it continuously gains nothing measurable.
     """
     return _dual_optimum(alpha, peak, rate_hz, dt)[0]

@@ -135,7 +135,7 @@ class _PeriodicLQ:
     each step and q redrawn with variance ``var`` [rad²] at each interval's start."""
 
     def __init__(self, n: int, dt: float, var: float) -> None:
-        self.n, self.dt, self.var = n, dt, var
+        self.n, self.var = n, var
         a = np.zeros((6, 6))  # (x, x', theta, theta', q, theta'') with theta'' held
         a[0, 1] = a[2, 3] = a[3, 5] = 1.0
         a[1, 2] = a[1, 4] = G
@@ -225,36 +225,37 @@ PLANTS = {
 READINGS = ("hover", "z first", "full range")
 
 
+def tilt_limit(plant: Airframe, axis: str, reading: str, z_peak: float = 0.25) -> float:
+    """The |theta''| (``axis`` "x") or |phi''| ("y") limit [rad/s²] of ``plant`` under one of
+    ``READINGS`` of the collective; ``z_peak`` is the z disturbance as a fraction of the
+    weight, for "z first"."""
+    inertia = plant.Iyy if axis == "x" else plant.Ixx
+    if reading == "hover":
+        return tilt_acceleration_limit(plant, inertia)
+    if reading == "z first":
+        return tilt_acceleration_rms(plant, inertia, z_peak=z_peak)
+    if reading == "full range":
+        return full_range_tilt_acceleration(plant, inertia)
+    raise ValueError(f"reading must be one of {', '.join(READINGS)}, got {reading!r}")
+
+
 def bound_rows(
-    axis: str = "x",
-    peak: float = 0.25,
-    rate_hz: float = 10.0,
-    one_interval: bool = True,
-    dt: float = 1e-3,
+    axis: str = "x", peak: float = 0.25, rate_hz: float = 10.0, dt: float = 1e-3
 ) -> list[dict[str, object]]:
     """Both bounds [m] on ``axis`` ("x" or "y") for each of ``PLANTS`` under each of
-    ``READINGS`` of the collective, with the alpha [rad/s²] each gives. ``one_interval``
-    False leaves out ``rms_lower_bound`` (the slow one); ``dt`` [s] is the long-run bound's
-    step."""
+    ``READINGS`` of the collective, with the alpha [rad/s²] each gives; ``dt`` [s] is the
+    long-run bound's step."""
     rows = []
     for name, factors in PLANTS.items():
         plant = Airframe().scaled(**factors)
-        inertia = plant.Iyy if axis == "x" else plant.Ixx
-        for reading, alpha in zip(
-            READINGS,
-            (
-                tilt_acceleration_limit(plant, inertia),
-                tilt_acceleration_rms(plant, inertia, z_peak=peak),
-                full_range_tilt_acceleration(plant, inertia),
-            ),
-            strict=True,
-        ):
+        for reading in READINGS:
+            alpha = tilt_limit(plant, axis, reading, peak)
             rows.append(
                 {
                     "plant": name,
                     "collective": reading,
                     "alpha": alpha,
-                    "one_interval": rms_lower_bound(alpha, peak, rate_hz) if one_interval else None,
+                    "one_interval": rms_lower_bound(alpha, peak, rate_hz),
                     "long_run": long_run_bound(alpha, peak, rate_hz, dt),
                 }
             )

@@ -123,10 +123,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     base = _load_params(args).changed()
     rows = run_study(base, backend=args.backend)
     seeds = seed_rows(base=base)
-    paths = write_outputs(rows, Path(args.out), seeds)
+    seed_text = seed_markdown(seeds) + "\n" + bound_markdown(seeds, base)
+    paths = write_outputs(rows, Path(args.out), seed_text)
     print(markdown_table([r.record() for r in rows]))
-    print(seed_markdown(seeds))
-    print(bound_markdown(seeds))
+    print(seed_text)
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
 

@@ -179,11 +179,10 @@ def run_study(
     return rows
 
 
-def write_outputs(
-    rows: list[Row], out: Path, seeds: list[dict[str, object]] | None = None
-) -> list[Path]:
-    """Figures as PNG, metrics as CSV and Markdown, and the seed table of ``seed_rows`` as
-    ``compensator_seeds.md`` when given; returns the paths written."""
+def write_outputs(rows: list[Row], out: Path, seeds: str | None = None) -> list[Path]:
+    """Figures as PNG, metrics as CSV and Markdown, and ``seeds`` (the Markdown of
+    ``seed_markdown`` and ``bound_markdown``) as ``compensator_seeds.md`` when given; returns
+    the paths written."""
     from tools.plotting import plot_steps
 
     out.mkdir(parents=True, exist_ok=True)
@@ -239,7 +238,7 @@ def write_outputs(
     written = [*paths, csv_path, md_path]
     if seeds:
         seed_path = out / "compensator_seeds.md"
-        seed_path.write_text(seed_markdown(seeds) + "\n" + bound_markdown(seeds))
+        seed_path.write_text(seeds)
         written.append(seed_path)
     return written
 
@@ -305,44 +304,42 @@ def seed_markdown(rows: list[dict[str, object]]) -> str:
     return "\n".join(lines) + "\n" + note
 
 
-BOUND_CONDITIONS = {
-    "paper": ("nominal", "z first"),
-    "paper, mass +30 %, inertia +20 %": ("mass +30 %, inertia +20 %", "z first"),
-    "paper, mass +30 %, inertia -20 %": ("mass +30 %, inertia -20 %", "z first"),
-    "paper, attitude first, f 15": ("nominal", "full range"),
-    "paper, mass +30 %, inertia +20 %, attitude first, f 15": (
-        "mass +30 %, inertia +20 %",
-        "full range",
-    ),
-}  # seed condition -> (authority.PLANTS key, the collective its mixer gives the tilt)
-
-
-def bound_markdown(rows: list[dict[str, object]], peak: float = 0.25, rate_hz: float = 10.0) -> str:
+def bound_markdown(
+    rows: list[dict[str, object]],
+    base: dict[str, float] | None = None,
+    conditions=SEED_CONDITIONS,
+) -> str:
     """What any controller could do on x and y (``autopilot.authority.long_run_bound``) beside
     what issue 6's target asks of it, a fifth of the PD's median RMS, for each ``seed_rows``
-    row that ``BOUND_CONDITIONS`` names: the default airframe, scaled, under a disturbance of
-    ``peak`` [rad] at ``rate_hz`` [Hz]."""
-    from autopilot.authority import bound_rows
+    row flown at the paper's disturbance. The plant, the disturbance and the mixer's reading
+    of the collective come from the row's condition in ``conditions`` over ``base``."""
+    from autopilot.authority import long_run_bound, tilt_limit
+    from autopilot.simulation import plant_airframe
+    from sitl.airframe import Airframe
 
-    bounds = {
-        (b["plant"], axis, b["collective"]): b["long_run"]
-        for axis in ("x", "y")
-        for b in bound_rows(axis, peak, rate_hz, one_interval=False, dt=2e-3)
-    }
+    setups = {name: setup for name, _, setup, _ in conditions}
     lines = [
         "| condition | axis | PD median RMS mm | 5x asks for mm | collective | "
         "least possible mm | 5x |",
         "|---|---|---|---|---|---|---|",
     ]
+    least: dict[tuple[float, float, float], float] = {}  # x and y share a bound here
     for r in rows:
-        plant, reading = BOUND_CONDITIONS.get(str(r["condition"]), (None, None))
-        if plant is None or r["axis"] == "z":
+        setup = setups.get(str(r["condition"]))
+        if setup is None or "DIST_MAG" in setup or r["axis"] == "z":
             continue
-        asks, least = 0.2 * float(r["pd_median"]), bounds[(plant, r["axis"], reading)]
+        p = ParameterSet({**(base or {}), **PAPER_DISTURBANCE, **setup})
+        reading = "full range" if p["MIX_PRIORITY"] else "z first"
+        peak = p["DIST_MAG"] * 1e-3  # mg -> rad of equivalent tilt (sitl/disturbance.py)
+        alpha = tilt_limit(plant_airframe(p, Airframe()), str(r["axis"]), reading, peak)
+        key = (alpha, peak, p["DIST_RATE_HZ"])
+        if key not in least:
+            least[key] = long_run_bound(alpha, peak, p["DIST_RATE_HZ"], dt=2e-3)
+        asks = 0.2 * float(r["pd_median"])
         lines.append(
             f"| {r['condition']} | {r['axis']} | {1000 * r['pd_median']:.1f} | "
-            f"{1000 * asks:.2f} | {reading} | {1000 * least:.2f} | "
-            f"{'out of reach' if least > asks else 'not excluded'} |"
+            f"{1000 * asks:.2f} | {reading} | {1000 * least[key]:.2f} | "
+            f"{'out of reach' if least[key] > asks else 'not excluded'} |"
         )
     note = (
         "\nLeast possible: the long-run RMS no controller gets below on the model of eq. (4), "

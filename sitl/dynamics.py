@@ -63,27 +63,16 @@ def rotor_inputs(omega: Sequence[float], af: Airframe) -> tuple[float, float, fl
     )
 
 
-def nonlinear_accel(
-    x, u_z, u_phi, u_theta, u_psi, Omega_R, q, m, L, Ixx, Iyy, Izz, J_R
-) -> tuple[float, ...]:
-    """State derivative of the nonlinear model, eq. (1), with the disturbance of eq. (4).
-
-    Scalar arguments in SI units (virtual inputs of eq. 2, airframe constants). Written in the
-    subset of Python that numba compiles, so ``sitl.fast`` runs this very source.
-    """
-    phi, theta, psi = x[3], x[4], x[5]
-    return nonlinear_accel_trig(
-        x, math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi),
-        math.sin(psi), u_z, u_phi, u_theta, u_psi, Omega_R, q, m, L, Ixx, Iyy, Izz, J_R,
-    )  # fmt: skip
-
-
 def nonlinear_accel_trig(
     x, cphi, sphi, cth, sth, cpsi, spsi, u_z, u_phi, u_theta, u_psi, Omega_R, q, m, L, Ixx, Iyy,
     Izz, J_R,
 ) -> tuple[float, ...]:  # fmt: skip
-    """``nonlinear_accel`` given the cosines and sines of phi, theta, psi: ``sitl.fast``'s RK4
-    carries them from stage to stage instead of calling sin and cos four times a step.
+    """State derivative of the nonlinear model, eq. (1), with the disturbance of eq. (4).
+
+    Scalar arguments in SI units: the cosines and sines of phi, theta, psi (taken apart so that
+    ``sitl.fast``'s RK4 can carry them from stage to stage instead of calling sin and cos four
+    times a step), the virtual inputs of eq. (2) and the airframe constants. Written in the
+    subset of Python that numba compiles, so ``sitl.fast`` runs this very source.
 
     Two signs differ from the paper's print of the theta line, which has
     ``phid*psid*(Ix - Iz)/Iy + J_R/Iy*phid*Omega_R``. Euler's equations give the cyclic
@@ -114,7 +103,8 @@ def linear_accel(
 ) -> tuple[float, ...]:
     """State derivative of the hover-linearised model, eqs. (3)-(4) (small angles, yaw near 0).
 
-    Same arguments as ``nonlinear_accel``; ``Omega_R`` and ``J_R`` are unused.
+    Arguments as ``nonlinear_accel_trig``'s, without the trig; ``Omega_R`` and ``J_R`` are
+    unused.
     """
     return (
         x[6],
@@ -170,4 +160,3 @@ def linear_virtual(
 
 MODELS = {"nonlinear": nonlinear_dynamics, "linear": linear_dynamics}
 VIRTUAL_MODELS = {"nonlinear": nonlinear_virtual, "linear": linear_virtual}
-ACCELERATIONS = {"nonlinear": nonlinear_accel, "linear": linear_accel}

@@ -94,14 +94,16 @@ def test_long_run_bound_falls_with_authority_and_scales():
 @pytest.mark.xdist_group("cores")  # the batch stepper on every core
 def test_no_simulated_controller_beats_the_bounds():
     from autopilot.batch import fly_steps
+    from autopilot.params import ParameterSet
+    from autopilot.simulation import plant_airframe
     from tools.study import VARIED
 
     af = Airframe()
     configs = ({}, {"COMP_XY": 1}, {"COMP_XY": 1, "COMP_XY_F": 25.0},
                {"COMP_XY": 1, "COMP_XY_F": 20.0, "MIX_PRIORITY": 1})  # fmt: skip
     # Full range is the largest room any mixer can give, so these bounds hold for every one.
-    for plant, setup in ((af, {}), (af.scaled(mass=1.3, Ixx=1.2, Iyy=1.2, Izz=1.2), VARIED)):
-        alpha = full_range_tilt_acceleration(plant)
+    for setup in ({}, VARIED):
+        alpha = full_range_tilt_acceleration(plant_airframe(ParameterSet(setup), af))
         bound = max(rms_lower_bound(alpha, 0.25, 10.0), long_run_bound(alpha, 0.25, 10.0))
         cases = [{"DIST_KIND": 3, "DIST_SEED": s, **setup, **c} for c in configs for s in range(16)]
         for axis in ("x", "y"):

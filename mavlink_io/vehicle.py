@@ -24,6 +24,7 @@ from mavlink_io.frames import Home
 from mavlink_io.params_proto import ParamServer, ParamStore
 from mavlink_io.signing import Signing
 from mavlink_io.telemetry import DEFAULT_RATES_HZ, MAX_RATE_HZ, STREAM_GROUPS, Telemetry
+from mavlink_io.wall_cap import WallCap
 
 M = mavlink
 SEVERITY = {
@@ -46,7 +47,6 @@ LOOP_VALUES = (
     (b"ON_TIME", "within_1ms_pct"),
 )
 GCS_CHECK_TICKS = 100  # failsafe check period, physics ticks
-WALL_CAP_HZ = 50.0  # no stream goes out on a link more often than this per wall second
 STATUSTEXT_MAX = 200  # bytes; longer texts are cut
 STATUSTEXT_REPEAT_S = 1.0  # the same refusal text at most once a second (20 Hz setpoints)
 
@@ -76,7 +76,7 @@ class MavlinkVehicle:
         self.links: list = []
         self._rates: dict[int, dict[int, float]] = {}  # link index -> msg id -> interval s
         self._due: dict[int, dict[int, float]] = {}  # link index -> msg id -> next sim time
-        self._wall_sent: dict[int, dict[int, float]] = {}  # link -> msg id -> wall time sent
+        self._wall_caps: dict[int, dict[int, WallCap]] = {}  # link -> msg id -> flood guard
         self._next_due = 0.0
         self.counters = {
             "rejected_setpoints": 0,
@@ -102,7 +102,7 @@ class MavlinkVehicle:
             mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in DEFAULT_RATES_HZ.items()
         }
         self._due[i] = {mid: self.fc.t for mid in DEFAULT_RATES_HZ}
-        self._wall_sent[i] = {}
+        self._wall_caps[i] = {}
         self._next_due = self.fc.t
 
     def send(self, link, msg) -> None:
@@ -160,21 +160,21 @@ class MavlinkVehicle:
         next_due = math.inf
         builders = self.telemetry.builders
         for i, link in enumerate(self.links):
-            rates, due, sent = self._rates[i], self._due[i], self._wall_sent[i]
+            rates, due, caps = self._rates[i], self._due[i], self._wall_caps[i]
             for mid, interval in rates.items():
                 if interval <= 0:
                     continue
                 when = due[mid]
                 if t + 1e-9 >= when:
-                    # Rates are in simulated time. Faster than real time a stream is thinned to
-                    # max(WALL_CAP_HZ, its own rate) per wall second, so a ground station is
-                    # never flooded; the 0.8 leaves room for jitter at 1x.
-                    cap = 0.8 * min(interval, 1.0 / WALL_CAP_HZ)
-                    if wall - sent.get(mid, -math.inf) < cap:
+                    # Rates are in simulated time; faster than real time the wall cap thins a
+                    # stream so that a ground station is never flooded (mavlink_io/wall_cap.py).
+                    cap = caps.get(mid)
+                    if cap is None:
+                        cap = caps[mid] = WallCap.start(wall)
+                    if not cap.take(wall, interval):
                         due[mid] = max(when + interval, t)
                         next_due = min(next_due, due[mid])
                         continue
-                    sent[mid] = wall
                     try:
                         self.send(link, builders[mid]())
                     except (ValueError, OverflowError, struct.error) as exc:
@@ -191,7 +191,7 @@ class MavlinkVehicle:
         """The simulation restarted at t = 0: streams, the failsafe and caches start over."""
         for i in self._due:
             self._due[i] = {mid: 0.0 for mid in self._due[i]}
-            self._wall_sent[i] = {}
+            self._wall_caps[i] = {}
         self._next_due = 0.0
         self._gcs_last = None
         self.command_cache.clear()

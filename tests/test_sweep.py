@@ -178,32 +178,44 @@ def test_resume_refuses_another_campaign_and_redoes_a_torn_chunk(tmp_path):
 
 @pytest.mark.xdist_group("cores")
 @pytest.mark.slow
-def test_ctrl_c_keeps_finished_rows_and_resume_completes_them(tmp_path):
+@pytest.mark.parametrize(
+    ("scheduler", "samples"),
+    [([], 2000), (["--scheduler", "local:2"], 8000)],
+    ids=["embedded", "dask"],
+)
+def test_ctrl_c_keeps_finished_chunks_and_resume_completes_them(tmp_path, scheduler, samples):
+    if scheduler:
+        pytest.importorskip("distributed")
     cfg = tmp_path / "c.toml"
     cfg.write_text(
-        '[scenario]\naxis = "y"\nduration = 4.0\nsamples = 2000\nchunk = 100\nseed = 2\n'
+        f'[scenario]\naxis = "y"\nduration = 4.0\nsamples = {samples}\nchunk = 100\nseed = 2\n'
         "[params]\nDIST_KIND = 3\n[sample]\nSIM_MASS_SCALE = { uniform = [0.9, 1.2] }\n"
     )
     out = tmp_path / "c.csv"
-    cmd = [sys.executable, "-m", "tools.cli", "sweep", str(cfg), "--out", str(out), "--no-plots"]
+    args = ["sweep", str(cfg), "--no-plots", *scheduler]
     proc = subprocess.Popen(
-        cmd, cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        [sys.executable, "-m", "tools.cli", *args, "--out", str(out)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         if out.exists() and len(out.read_text().splitlines()) > 301:
             break
-        time.sleep(0.05)
+        time.sleep(0.02)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert "--resume" in err
+    assert "Traceback" not in err and "--resume" in err.splitlines()[-1], err
     kept = len(out.read_text().splitlines()) - 1
-    assert 300 <= kept < 2000 and kept % 100 == 0
-    done = run_cli("sweep", str(cfg), "--out", str(out), "--resume", "--no-plots", cwd=ROOT)
+    # Under Dask, chunks finish out of order: what is kept is still whole chunks.
+    assert 300 <= kept < samples and kept % 100 == 0
+    done = run_cli(*args, "--out", str(out), "--resume", cwd=ROOT)
     assert done.returncode == 0, done.stderr
-    assert f"flew {2000 - kept} flights" in done.stdout
-    fresh = run_cli("sweep", str(cfg), "--out", str(tmp_path / "f.csv"), "--no-plots", cwd=ROOT)
+    assert f"flew {samples - kept} flights" in done.stdout
+    fresh = run_cli(*args, "--out", str(tmp_path / "f.csv"), cwd=ROOT)
     assert fresh.returncode == 0, fresh.stderr
     assert out.read_bytes() == (tmp_path / "f.csv").read_bytes()
 

@@ -2,8 +2,9 @@
 
 1. headless: the nonlinear plant under the full cascade at default rates (physics 1 kHz,
    attitude 500 Hz, position 250 Hz) flying a step in x, y, z and yaw, per plant backend;
-2. ``quad-sitl run --speedup max`` with default telemetry to one pymavlink client, and
-   ``--speedup 100`` held;
+2. ``quad-sitl run --speedup max`` with default telemetry to one pymavlink client, on the
+   ground and flying (the cascade runs only when armed), and ``--speedup 100`` held while
+   flying, per plant backend;
 3. at 1x: tick lateness against the deadline and CPU use;
 4. first HEARTBEAT after launch;
 5. PARAM_REQUEST_LIST complete, and PARAM_SET -> PARAM_VALUE round trip at 1x;
@@ -27,7 +28,7 @@ from pathlib import Path
 from autopilot.experiment import hover_state
 from autopilot.simulation import Simulation
 from mavlink_io.links import free_udp_port
-from tools.selftest import start_vehicle
+from tools.selftest import ack, start_vehicle
 
 TARGET_HEADLESS = 1000.0  # x real time (time issue; the foundation issue asked for 100)
 
@@ -134,18 +135,38 @@ def _other_clients(state: str) -> tuple[list[str], list[subprocess.Popen]]:
     return outs, procs
 
 
-def measure_run(speedup: str, sim_seconds: float, state: str, with_clients: bool = False) -> float:
+def measure_run(
+    speedup: str,
+    sim_seconds: float,
+    state: str,
+    with_clients: bool = False,
+    backend: str = "python",
+    fly: bool = False,
+) -> float:
     """Simulated seconds per wall second seen by a pymavlink client receiving telemetry;
-    ``with_clients`` also connects MAVProxy and MAVSDK on links of their own."""
+    ``with_clients`` also connects MAVProxy and MAVSDK on links of their own. ``fly`` arms
+    and takes off first, so the cascade runs (on the ground, disarmed, it does not)."""
     port = free_udp_port()
     m = _client(port)
     extra, others = _other_clients(state) if with_clients else ([], [])
-    proc = start_vehicle(Path(state), port, "--speedup", speedup, *extra)
+    proc = start_vehicle(Path(state), port, "--speedup", speedup, "--backend", backend, *extra)
     try:
         if with_clients:
             time.sleep(3.0)  # let MAVProxy download parameters and MAVSDK connect
         m.wait_heartbeat(timeout=10)
         m.mav.heartbeat_send(6, 8, 0, 0, 0)
+        if fly:
+            # What queued while the clients started fills the socket buffer; an ack arriving
+            # then would be dropped.
+            while m.recv_match(blocking=False) is not None:
+                pass
+            for cmd, params in ((176, (1, 4)), (400, (1,)), (22, (0, 0, 0, 0, 0, 0, 5.0))):
+                if ack(m, cmd, *params) != 0:
+                    raise RuntimeError(f"the vehicle refused command {cmd}")
+        if speedup != "max":
+            # A paced loop that fell behind while the clients connected runs faster than its
+            # speedup until it has caught up with its deadlines: that is not the rate it holds.
+            time.sleep(3.0)
         while m.recv_match(blocking=False) is not None:  # what queued up is not a rate
             pass
         first = m.recv_match(type="SYSTEM_TIME", blocking=True, timeout=5)
@@ -308,11 +329,14 @@ def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -
         f"{TARGET_HEADLESS:g}x; plant and cascade compiled: autopilot/batch.py, N = 1)"
     )
     with tempfile.TemporaryDirectory(prefix="quad-sitl-bench-") as state:
-        f_max = measure_run("max", 30.0, state)
-        print(
-            f"2. run --speedup max, default telemetry, one pymavlink client: {f_max:.1f}x "
-            f"({_verdict(f_max >= 200)} 200x)"
-        )
+        print("2. run --speedup max, default telemetry, one pymavlink client:")
+        for b in ["python", "numba"] if backend == "all" else [backend]:
+            ground = measure_run("max", 30.0, state, backend=b)
+            hover = measure_run("max", 30.0, state, backend=b, fly=True)
+            print(
+                f"   {b:<7} on the ground {ground:6.1f}x ({_verdict(ground >= 200)} 200x), "
+                f"flying {hover:6.1f}x ({_verdict(hover >= 200)} 200x)"
+            )
         try:
             import MAVProxy  # noqa: F401
             import mavsdk  # noqa: F401
@@ -322,11 +346,12 @@ def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -
                 "(pip install '.[test]')"
             )
         else:
-            f_100 = measure_run("100", 60.0, state, with_clients=True)
-            print(
-                f"   run --speedup 100 with MAVProxy and MAVSDK connected: {f_100:.1f}x "
-                f"({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %)"
-            )
+            for b in ["python", "numba"] if backend == "all" else [backend]:
+                f_100 = measure_run("100", 500.0, state, with_clients=True, backend=b, fly=True)
+                print(
+                    f"   {b:<7} run --speedup 100, flying, MAVProxy and MAVSDK connected: "
+                    f"{f_100:.1f}x ({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %)"
+                )
         rt = measure_realtime(realtime_s, state)
         print(
             f"3. at 1x over {rt['seconds']:.0f} s: {rt['on_time_pct']:.2f} % of ticks start "

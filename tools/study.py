@@ -338,7 +338,7 @@ def bound_markdown(
         asks = 0.2 * float(r["pd_median"])
         lines.append(
             f"| {r['condition']} | {r['axis']} | {1000 * r['pd_median']:.1f} | "
-            f"{1000 * asks:.2f} | {reading} | {1000 * least[key]:.2f} | "
+            f"{1000 * asks:.3f} | {reading} | {1000 * least[key]:.3f} | "
             f"{'out of reach' if least[key] > asks else 'not excluded'} |"
         )
     note = (

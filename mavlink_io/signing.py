@@ -5,9 +5,9 @@
 - Output: every link signs what it sends (pymavlink's ``setup_signing`` on each encoder).
 - Input: a message that would change state (commands, setpoints, PARAM_SET, mode changes)
   must carry a valid signature; unsigned ones are rejected and counted. Read-only traffic
-  (heartbeats, parameter reads, stream requests) is accepted unsigned so a ground station
-  without the key can still watch. A signed message with a bad signature is rejected
-  whatever it is.
+  (heartbeats, parameter and mission reads, stream requests) is accepted unsigned so a
+  ground station without the key can still watch. A signed message with a bad signature is
+  rejected whatever it is.
 - Replay: timestamps must grow per (link, link id, system, component). A stream not seen
   before is accepted only if its timestamp is within a minute of the vehicle's signing
   clock. The signature is checked before any timestamp is recorded, so a forged message
@@ -28,7 +28,8 @@ from pathlib import Path
 EPOCH_2015 = 1420070400  # s, Unix time of 2015-01-01
 MINUTE = 60 * 100_000  # in 10 µs units
 UNSIGNED_OK = {"HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "REQUEST_DATA_STREAM",
-               "FILE_TRANSFER_PROTOCOL", "RADIO_STATUS"}  # fmt: skip
+               "FILE_TRANSFER_PROTOCOL", "RADIO_STATUS", "MISSION_REQUEST_LIST",
+               "MISSION_REQUEST_INT", "MISSION_REQUEST"}  # fmt: skip
 SAVE_PERIOD_S = 5.0
 
 

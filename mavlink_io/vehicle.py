@@ -19,7 +19,7 @@ from typing import ClassVar
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from autopilot.flight import FlightController
-from mavlink_io import commands, identity, setpoints
+from mavlink_io import commands, identity, mission, setpoints
 from mavlink_io.frames import Home
 from mavlink_io.params_proto import ParamServer, ParamStore
 from mavlink_io.signing import Signing
@@ -333,6 +333,13 @@ class MavlinkVehicle:
         "COMMAND_LONG": commands.on_command_long,
         "COMMAND_INT": commands.on_command_int,
         "SET_MODE": commands.on_set_mode,
+        "MISSION_REQUEST_LIST": mission.on_request_list,
+        "MISSION_REQUEST_INT": mission.on_request_int,
+        "MISSION_REQUEST": mission.on_request,
+        "MISSION_COUNT": mission.on_count,
+        "MISSION_ITEM_INT": mission.on_item,
+        "MISSION_ITEM": mission.on_item,
+        "MISSION_CLEAR_ALL": mission.on_clear_all,
         "SET_POSITION_TARGET_LOCAL_NED": setpoints.on_local_ned,
         "SET_POSITION_TARGET_GLOBAL_INT": setpoints.on_global_int,
         "SET_ATTITUDE_TARGET": setpoints.on_attitude_target,

@@ -96,6 +96,9 @@ def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
                 break
         mp.wait(r"POS_Y_KP\s+9\.25", 2)
         assert read_param_file(tmp_path / "quad-sitl-sys1.parm")["POS_Y_KP"] == 9.25
+        mp.send("wp list")  # the mission is home, as ArduPilot's empty one
+        mp.wait(r"Requesting 1 waypoints", 5)
+        mp.wait(r"^16 0 -35\.36326\d* 149\.16523\d* 584\.0", 5)
         mp.send("mode guided")
         mp.wait(r"DO_SET_MODE: ACCEPTED|Mode GUIDED", 10)
         mp.send("arm throttle")
@@ -140,6 +143,29 @@ def test_mavsdk_health_param_arm_takeoff_move_land(vehicle):
     assert moved["north"] > 2.9 and abs(moved["east"]) < 0.05 and abs(moved["heading"] - 90) < 3
     assert "landed" in steps
     assert read_param_file(v.state_dir / "quad-sitl-sys1.parm")["POS_X_KP"] == 14.25
+
+
+def test_mavsdk_reads_the_mission_and_is_told_at_once_that_uploads_are_refused(vehicle):
+    v = vehicle("--quiet")
+    r = subprocess.run(
+        [sys.executable, str(CLIENTS / "mavsdk_mission.py"), str(v.port)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    steps = {d["step"]: d for d in map(json.loads, filter(None, r.stdout.splitlines()))}
+    from mavlink_io.frames import Home
+
+    home = Home()
+    (item,) = steps["downloaded"]["items"]
+    assert (item["seq"], item["frame"], item["command"]) == (0, 0, 16)
+    assert (item["x"], item["y"]) == (round(home.lat * 1e7), round(home.lon * 1e7))
+    assert item["z"] == pytest.approx(home.alt)
+    up = steps["uploaded"]
+    assert up["refused"] and "UNSUPPORTED" in up["error"]
+    assert up["seconds"] < 1.0  # refused, not timed out
+    assert "Missions not supported" in r.stderr  # MAVSDK logs the vehicle's STATUSTEXT
 
 
 def test_signed_mavproxy_and_pymavlink_fly_unsigned_orders_are_refused(vehicle, tmp_path):

@@ -164,7 +164,7 @@ def test_request_message_sends_once_or_is_unsupported_at_once():
     av = [m for m in msgs if m.get_type() == "AUTOPILOT_VERSION"]
     assert len(av) == 1 and av[0].capabilities == identity.CAPABILITIES
     assert not av[0].capabilities & M.MAV_PROTOCOL_CAPABILITY_FTP  # only what it really has
-    assert not av[0].capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert av[0].capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # the mission is read
     assert [m.result for m in msgs if m.get_type() == "COMMAND_ACK"] == [ACCEPTED]
     assert h.command(512, 12345)[0].result == UNSUPPORTED
     assert h.command(512, M.MAVLINK_MSG_ID_HOME_POSITION)[0].result == ACCEPTED

@@ -1,0 +1,51 @@
+"""A MAVSDK client, run as its own process by the tests: the mission protocol.
+
+Downloads the mission with MissionRaw, then tries to upload one waypoint, and prints one
+JSON line per step. Usage: mavsdk_mission.py PORT
+"""
+
+import asyncio
+import json
+import sys
+import time
+
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
+
+T0 = time.monotonic()
+
+
+def report(step, **fields):
+    print(json.dumps({"step": step, "t": round(time.monotonic() - T0, 2), **fields}), flush=True)
+
+
+async def main(port: int) -> None:
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as sdk:
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = await sdk.first_autopilot(timeout_s=10.0)
+        report("connected", ok=system is not None)
+        mission = MissionRawAsync(system)
+        t = time.monotonic()
+        items = await mission.download_mission()
+        report(
+            "downloaded",
+            seconds=round(time.monotonic() - t, 2),
+            items=[
+                {"seq": i.seq, "frame": i.frame, "command": i.command, "x": i.x, "y": i.y, "z": i.z}
+                for i in items
+            ],
+        )
+        wp = MissionItem(
+            0, 3, 16, 1, 1, 0.0, 0.0, 0.0, float("nan"), -353632620, 1491652370, 10.0, 0
+        )
+        t = time.monotonic()
+        try:
+            await mission.upload_mission([wp])
+            report("uploaded", refused=False)
+        except Exception as exc:  # MissionRawError: what MAVSDK makes of the refusal
+            report("uploaded", refused=True, error=str(exc), seconds=round(time.monotonic() - t, 2))
+
+
+if __name__ == "__main__":
+    asyncio.run(main(int(sys.argv[1])))

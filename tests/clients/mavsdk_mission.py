@@ -45,6 +45,7 @@ async def main(port: int) -> None:
             report("uploaded", refused=False)
         except Exception as exc:  # MissionRawError: what MAVSDK makes of the refusal
             report("uploaded", refused=True, error=str(exc), seconds=round(time.monotonic() - t, 2))
+        await asyncio.sleep(0.5)  # the STATUSTEXT after the ack, for MAVSDK to log
 
 
 if __name__ == "__main__":

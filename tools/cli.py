@@ -326,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.set_defaults(func=cmd_poles, disturbance=None)
 
-    p = sub.add_parser("bench", help="simulated seconds per wall second, headless")
+    p = sub.add_parser("bench", help="every speed figure: headless, over MAVLink, batch")
     p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
     p.add_argument("--backend", choices=["all", "python", "numba"], default="all")
     p.add_argument(

@@ -5,26 +5,15 @@ JSON line per step. Usage: mavsdk_mission.py PORT
 """
 
 import asyncio
-import json
 import sys
 import time
 
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
-
-T0 = time.monotonic()
-
-
-def report(step, **fields):
-    print(json.dumps({"step": step, "t": round(time.monotonic() - T0, 2), **fields}), flush=True)
+from mavsdk_common import autopilot, report
 
 
 async def main(port: int) -> None:
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
-        system = await sdk.first_autopilot(timeout_s=10.0)
-        report("connected", ok=system is not None)
+    async with autopilot(port) as system:
         mission = MissionRawAsync(system)
         t = time.monotonic()
         items = await mission.download_mission()

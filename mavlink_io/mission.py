@@ -1,11 +1,11 @@
 """The mission protocol, as far as a vehicle that flies setpoints and no missions needs it.
 
 Ground stations ask for the mission when they connect. QGroundControl does so on every
-connect, and a vehicle that stays silent costs it five retries and a "mission request list
-failed" error. So the vehicle answers as ArduPilot does with an empty mission: the list has
-one item, home, at sequence 0 (MAV_CMD_NAV_WAYPOINT in MAV_FRAME_GLOBAL, altitude above mean
-sea level). The geofence and rally lists are empty; ``identity.CAPABILITIES`` does not claim
-them, so clients do not ask.
+connect; a vehicle that stays silent costs it about 10 s (a 1.5 s timeout, six retries) and
+a "mission request list failed" error. So the vehicle answers as ArduPilot does with an
+empty mission: the list has one item, home, at sequence 0 (MAV_CMD_NAV_WAYPOINT in
+MAV_FRAME_GLOBAL, altitude above mean sea level). The geofence and rally lists are empty;
+``identity.CAPABILITIES`` does not claim them, so clients do not ask.
 
 Uploads are refused with MISSION_ACK MAV_MISSION_UNSUPPORTED and a STATUSTEXT saying why, so
 a client reports a clear error rather than timing out. Uploading nothing and clearing are

@@ -27,19 +27,17 @@ from autopilot import mixer
 from autopilot.cascade import Reference
 from autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from autopilot.gains import Limits
-from autopilot.mixer import mix_speeds
 from autopilot.params import GAIN_NAMES, ParameterSet
 from autopilot.position import hover_acceleration
 from autopilot.simulation import disturbance_config, plant_airframe
 from sitl import dynamics, fast
 from sitl.airframe import Airframe, G
 from sitl.disturbance import KINDS, Disturbance
-from sitl.fast import RK4
 from sitl.jit_cache import drop_stale
 
 # Inlined into the tick: called, the same step cost a fifth of the kernel's speed (measured).
-_rk4 = numba.njit(inline="always")(RK4["nonlinear"].py_func)
-_mix = numba.njit(cache=True)(mix_speeds)
+_rk4 = numba.njit(inline="always")(fast.RK4["nonlinear"].py_func)
+_mix = numba.njit(cache=True)(mixer.mix_speeds)
 TWO_PI = 2.0 * math.pi
 
 # State columns: plant state, clipped rotor speeds, 3 shapers x (r, v, a, r_s, v_s),

@@ -24,13 +24,14 @@ MISSION, FENCE, RALLY, ALL = (
     M.MAV_MISSION_TYPE_RALLY,
     M.MAV_MISSION_TYPE_ALL,
 )
+LISTS = (MISSION, FENCE, RALLY)  # the mission types a vehicle holds; ALL only clears
 NO_UPLOADS = "Missions not supported: fly GUIDED with setpoints or commands"
 
 
 def on_request_list(vehicle, link, msg) -> None:
     """MISSION_REQUEST_LIST: MISSION_COUNT, 1 for the mission (home), 0 for fence and rally."""
     kind = msg.mission_type
-    if kind not in (MISSION, FENCE, RALLY):
+    if kind not in LISTS:
         _ack(vehicle, link, msg, M.MAV_MISSION_UNSUPPORTED)
         return
     count = 1 if kind == MISSION else 0
@@ -52,12 +53,11 @@ def on_request(vehicle, link, msg) -> None:
 
 def on_count(vehicle, link, msg) -> None:
     """MISSION_COUNT starts an upload: refused, unless it uploads nothing."""
-    if msg.mission_type not in (MISSION, FENCE, RALLY):
-        _ack(vehicle, link, msg, M.MAV_MISSION_UNSUPPORTED)
-    elif msg.count == 0:
+    if msg.mission_type in LISTS and msg.count == 0:
         _ack(vehicle, link, msg, M.MAV_MISSION_ACCEPTED)
-    else:
-        _ack(vehicle, link, msg, M.MAV_MISSION_UNSUPPORTED)
+        return
+    _ack(vehicle, link, msg, M.MAV_MISSION_UNSUPPORTED)
+    if msg.mission_type in LISTS:
         vehicle.statustext(NO_UPLOADS, "warning", link)
 
 
@@ -68,7 +68,7 @@ def on_item(vehicle, link, msg) -> None:
 
 def on_clear_all(vehicle, link, msg) -> None:
     """MISSION_CLEAR_ALL: nothing to clear but home, which stays, as in ArduPilot."""
-    if msg.mission_type not in (MISSION, FENCE, RALLY, ALL):
+    if msg.mission_type not in (*LISTS, ALL):
         _ack(vehicle, link, msg, M.MAV_MISSION_UNSUPPORTED)
     else:
         _ack(vehicle, link, msg, M.MAV_MISSION_ACCEPTED)

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from autopilot.params import PARAMS, read_param_file
+from mavlink_io.frames import Home
 
 pytestmark = pytest.mark.slow
 CLIENTS = Path(__file__).parent / "clients"
@@ -109,8 +110,6 @@ def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
         z = mp.poll_position("z", lambda z: z < -2.9)
         assert z < -2.9, "MAVProxy did not see the vehicle climb to 3 m"
         # MAVProxy's guided sends DO_REPOSITION (COMMAND_INT): 2 m north, 3 m above home
-        from mavlink_io.frames import Home
-
         lat, lon, _ = Home().geodetic(2.0, 0.0, 0.0)
         mp.send(f"guided {lat:.8f} {lon:.8f} 3")
         mp.wait(r"DO_REPOSITION: ACCEPTED", 10)
@@ -155,8 +154,6 @@ def test_mavsdk_reads_the_mission_and_is_told_at_once_that_uploads_are_refused(v
     )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     steps = {d["step"]: d for d in map(json.loads, filter(None, r.stdout.splitlines()))}
-    from mavlink_io.frames import Home
-
     home = Home()
     (item,) = steps["downloaded"]["items"]
     assert (item["seq"], item["frame"], item["command"]) == (0, 0, 16)

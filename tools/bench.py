@@ -311,9 +311,10 @@ def _verdict(ok: bool) -> str:
 
 def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -> int:
     print(f"quad-sitl bench, {time.strftime('%Y-%m-%d %H:%M')}; {_machine()}")
+    backends = ["python", "numba"] if backend == "all" else [backend]
     print(f"1. headless, nonlinear plant, full cascade, default rates ({duration:g} s simulated):")
     notes = {"python": "the readable reference", "numba": "plant compiled, cascade in Python"}
-    for b in ["python", "numba"] if backend == "all" else [backend]:
+    for b in backends:
         try:
             factor, setup = measure_headless(b, duration)
         except ImportError:
@@ -330,7 +331,7 @@ def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -
     )
     with tempfile.TemporaryDirectory(prefix="quad-sitl-bench-") as state:
         print("2. run --speedup max, default telemetry, one pymavlink client:")
-        for b in ["python", "numba"] if backend == "all" else [backend]:
+        for b in backends:
             ground = measure_run("max", 30.0, state, backend=b)
             hover = measure_run("max", 30.0, state, backend=b, fly=True)
             print(
@@ -346,7 +347,7 @@ def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -
                 "(pip install '.[test]')"
             )
         else:
-            for b in ["python", "numba"] if backend == "all" else [backend]:
+            for b in backends:
                 f_100 = measure_run("100", 500.0, state, with_clients=True, backend=b, fly=True)
                 print(
                     f"   {b:<7} run --speedup 100, flying, MAVProxy and MAVSDK connected: "

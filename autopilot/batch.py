@@ -29,6 +29,8 @@ from autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from autopilot.gains import Limits
 from autopilot.params import GAIN_NAMES, ParameterSet
 from autopilot.position import hover_acceleration
+from autopilot.recovery import POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE
+from autopilot.shaping import ShaperLimits
 from autopilot.simulation import disturbance_config, plant_airframe
 from sitl import dynamics, fast
 from sitl.airframe import Airframe, G
@@ -52,7 +54,10 @@ N_STATE = 65
 N_COMP = 9
 MIX = COMP + 6 * N_COMP  # 1: the mixer gives roll and pitch priority over thrust
 SMOOTH_TILT = MIX + 1  # 1: position.limit_tilt's tanh; 0: its clamp
-N_PARAM = SMOOTH_TILT + 1
+LEASH = SMOOTH_TILT + 1  # rad, gains.Limits.leash (0: off)
+N_PARAM = LEASH + 1
+N_FLAGS = 5  # BatchSimulation.record's flags per vehicle
+TOLERANCES = (POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE)  # m, m/s, rad
 
 
 @dataclass
@@ -77,9 +82,19 @@ def pack(
     s = np.zeros(N_STATE)
     s[X : X + 12] = case.state
     r = case.reference
-    for i in range(3):  # shapers start at rest at the initial position
-        s[SHAPER + 5 * i + 0] = case.state[i]
-        s[SHAPER + 5 * i + 3] = case.state[i]
+    # Cascade.start_from: the shapers start at the vehicle's position, velocity and
+    # hover-model acceleration (AxisShaper.reset).
+    a_x0, a_y0 = hover_acceleration(case.state)
+    w_f = ShaperLimits().w_f
+    for i, a0 in enumerate((a_x0, a_y0, 0.0)):
+        r0, v0 = case.state[i], case.state[6 + i]
+        s[SHAPER + 5 * i : SHAPER + 5 * i + 5] = (
+            r0,
+            v0,
+            a0,
+            r0 + (a0 + 2.0 * w_f * v0) / (w_f * w_f),
+            v0 + 2.0 * a0 / w_f,
+        )
     s[TARGET + 5] = nominal.hover_thrust
     # Cascade._compensator's first call, at tick 0: observers at rest at the measured rates.
     x0 = case.state
@@ -146,6 +161,7 @@ def pack(
             )
     q[MIX] = p["MIX_PRIORITY"]
     q[SMOOTH_TILT] = p["ATT_TILT_SMOOTH"]
+    q[LEASH] = Limits.from_params(p).leash
     n_rows = math.floor(max(duration - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
     table = dist.table(n_rows) if cfg.kind == "random" and active else np.zeros((1, 6))
     return s, q, table
@@ -172,6 +188,11 @@ class BatchSimulation:
         return self.S[:, X : X + 12]
 
     @property
+    def dt(self) -> float:
+        """The physics step the vehicles share, s."""
+        return float(self.P[0, RATES + 2])
+
+    @property
     def t(self) -> np.ndarray:
         return self.S[:, TICK] * self.P[:, RATES + 2]
 
@@ -192,23 +213,36 @@ class BatchSimulation:
     def _advance(self, n: int) -> None:
         # The recording kernel with one record: a second kernel would double the compile time
         # (the tick is inlined into each), and the flags cost nothing measurable.
-        out, flags = np.empty((2, self.S.shape[0])), np.empty((self.S.shape[0], 2))
-        _advance_recording(self.S, self.P, self.D, 1, n, 0, out, flags)
+        out, flags = np.empty((2, self.S.shape[0])), np.empty((self.S.shape[0], N_FLAGS))
+        _advance_recording(self.S, self.P, self.D, 1, n, 0, out, flags, np.array(TOLERANCES))
 
-    def record(self, seconds: float, every: int, column: int) -> tuple[np.ndarray, np.ndarray]:
+    def record(
+        self,
+        seconds: float,
+        every: int,
+        column: int,
+        tolerances: tuple[float, float, float] = TOLERANCES,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``seconds``, sampling one state column every ``every`` ticks, in one
         compiled call. Returns (samples of shape (n_records, N), per-vehicle flags of shape
-        (N, 2): the largest |roll| or |pitch| [rad] and the lowest altitude [m] seen at any
-        tick), the flags being what a sweep needs to call a flight diverged."""
+        (N, N_FLAGS)): what a sweep needs to call a flight diverged or converged. The flags,
+        in order: the largest |roll| or |pitch| [rad] and the lowest altitude [m] seen at any
+        tick; then, at the record points, the time [s since this call] of the last one at
+        which the vehicle was not converged to its reference (farther than ``tolerances``
+        [m, m/s, rad] in position, speed or yaw; -1 if never), the largest distance [m]
+        from the reference, and the time of the last one at which it moved faster than the
+        speed tolerance (-1 if never): when it came to rest, wherever that was."""
         n = round(seconds / self.P[0, RATES + 2])
         n_rec = n // every
         out = np.empty((n_rec + 1, self.S.shape[0]))
-        flags = np.empty((self.S.shape[0], 2))
+        flags = np.empty((self.S.shape[0], N_FLAGS))
         # Small dynamic chunks of vehicles: a thread that loses its core to other work (the
         # sweep packs the next batch meanwhile) does not hold the others at the end.
         previous = numba.set_parallel_chunksize(8)
         try:
-            _advance_recording(self.S, self.P, self.D, n_rec, every, column, out, flags)
+            _advance_recording(
+                self.S, self.P, self.D, n_rec, every, column, out, flags, np.array(tolerances)
+            )
         finally:
             numba.set_parallel_chunksize(previous)
         return out, flags
@@ -241,13 +275,24 @@ def fly_steps(
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
-def _advance_recording(S, P, D, n_rec, every, col, out, flags):
+def _advance_recording(S, P, D, n_rec, every, col, out, flags, tol):
     for i in numba.prange(S.shape[0]):
         q, x0, xs = np.zeros(6), np.empty(12), np.empty(12)
         tilt, low = 0.0, math.inf
-        s = S[i]
+        last_out, far, last_moving = -1.0, 0.0, -1.0
+        s, p = S[i], P[i]
         for r in range(n_rec + 1):
             out[r, i] = s[X + col]
+            # Converged to the reference? (the recovery criterion, autopilot/recovery.py)
+            d = math.sqrt((s[X] - p[REF]) ** 2 + (s[X + 1] - p[REF + 1]) ** 2
+                          + (s[X + 2] - p[REF + 2]) ** 2)  # fmt: skip
+            v = math.sqrt(s[X + 6] ** 2 + s[X + 7] ** 2 + s[X + 8] ** 2)
+            e_psi = abs((s[X + 5] - p[REF + 3] + math.pi) % TWO_PI - math.pi)
+            far = d if d > far else far
+            if not (d < tol[0] and v < tol[1] and e_psi < tol[2]):
+                last_out = r * every * p[RATES + 2]
+            if not v < tol[1]:
+                last_moving = r * every * p[RATES + 2]
             if r == n_rec:
                 break
             for _ in range(every):
@@ -258,6 +303,9 @@ def _advance_recording(S, P, D, n_rec, every, col, out, flags):
                 low = s[X + 2] if s[X + 2] < low else low
         flags[i, 0] = tilt
         flags[i, 1] = low
+        flags[i, 2] = last_out
+        flags[i, 3] = far
+        flags[i, 4] = last_moving
 
 
 # The kernel is built from the model, the RK4 and the mixer in their own files.
@@ -320,6 +368,22 @@ def _position(s, p, t):
             s[b : b + 5] = 0.0
             s[b + 0] = p[REF + j]
             s[b + 3] = p[REF + j]
+    g = p[GAINS : GAINS + 12]
+    bx, by, bz = SHAPER, SHAPER + 5, SHAPER + 10
+    leash = p[LEASH]
+    if leash > 0.0:  # Cascade.update_position's leash (position.leash_scale, AxisShaper.shift)
+        e_x, e_y = x[0] - s[bx], x[1] - s[by]
+        de_x, de_y = x[6] - s[bx + 1], x[7] - s[by + 1]
+        a_l, b_l = g[0] * e_x + g[1] * de_x, g[2] * e_y + g[3] * de_y
+        n = math.sqrt(a_l * a_l + b_l * b_l)  # position.leash_scale
+        if n > leash:
+            f = 1.0 - leash / n
+            w_f = p[L + 10]
+            for b, e, de in ((bx, e_x, de_x), (by, e_y, de_y)):
+                s[b] += f * e
+                s[b + 1] += f * de
+                s[b + 3] += f * e + 2.0 * (f * de) / w_f
+                s[b + 4] += f * de
     q_x = q_y = q_z = dq_x = dq_y = 0.0
     C = COMP
     if p[C] or p[C + 2 * N_COMP] or p[C + 3 * N_COMP]:  # Cascade.update_position's observers
@@ -339,17 +403,22 @@ def _position(s, p, t):
             q_y, dq_y = _observe(s, p, 1, x[7], u_mean[1])
         if p[C + 2 * N_COMP]:
             q_z, _ = _observe(s, p, 2, x[8], u_mean[2])
-    g = p[GAINS : GAINS + 12]
-    bx, by, bz = SHAPER, SHAPER + 5, SHAPER + 10
     # position.tilt_references (eq. 6)
     e_x, e_y = x[0] - s[bx], x[1] - s[by]
     de_x, de_y = x[6] - s[bx + 1], x[7] - s[by + 1]
     dde_x = a_x + G * q_x - s[bx + 2]
     dde_y = a_y + G * q_y - s[by + 2]
-    a = -(g[0] * e_x + g[1] * de_x) - q_x
-    b = g[2] * e_y + g[3] * de_y + q_y
-    da = -(g[0] * de_x + g[1] * dde_x) - dq_x
-    db = g[2] * de_y + g[3] * dde_y + dq_y
+    a = -(g[0] * e_x + g[1] * de_x)
+    b = g[2] * e_y + g[3] * de_y
+    da = -(g[0] * de_x + g[1] * dde_x)
+    db = g[2] * de_y + g[3] * dde_y
+    if leash > 0.0:
+        n2 = a * a + b * b
+        outward = a * da + b * db
+        if outward > 0.0 and n2 >= (leash * (1.0 - 1e-9)) ** 2:
+            da -= outward / n2 * a
+            db -= outward / n2 * b
+    a, b, da, db = a - q_x, b + q_y, da - dq_x, db + dq_y
     theta_r = a * cpsi - b * spsi
     phi_r = a * spsi + b * cpsi
     thetad_r = da * cpsi - db * spsi - phi_r * x[11]

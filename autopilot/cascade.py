@@ -13,7 +13,12 @@ from autopilot.attitude import attitude_pd
 from autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from autopilot.gains import Gains, Limits
 from autopilot.mixer import mix
-from autopilot.position import collective_thrust, hover_acceleration, tilt_references
+from autopilot.position import (
+    collective_thrust,
+    hover_acceleration,
+    leash_scale,
+    tilt_references,
+)
 from autopilot.shaping import AxisShaper, ShaperLimits
 from sitl.airframe import Airframe
 from sitl.dynamics import rotor_inputs
@@ -77,14 +82,44 @@ class Cascade:
     ) -> None:
         """Start the shaped reference at a position [m] and velocity [m/s] (mode changes)."""
         for shaper, r, v in zip(self.shapers, (x, y, z), (vx, vy, vz), strict=True):
-            shaper.reset(r, v, self._shaper_limits)
+            shaper.reset(r, v, 0.0, self._shaper_limits)
+        self._t_pos = None
+        self._observers_fresh = True
+
+    def start_from(self, x, horizontal: bool = True, vertical: bool = True) -> None:
+        """Start the shaped reference of the chosen axes at the vehicle's own position,
+        velocity and (hover-model) acceleration, from the state ``x``.
+
+        Every entry into position control goes through here (mode changes, the end of an
+        attitude step, takeoff), so the loop never starts far from its reference: a
+        reference left at rest beside a vehicle moving at 5 m/s asks eq. (6) for tens of
+        radians, and the saturated cascade then oscillates (docs/recovery.md).
+        """
+        self._follow(x, horizontal, vertical)
         self._t_pos = None
         self._observers_fresh = True
 
     def stop_here(self, x) -> tuple[float, float, float]:
         """Brake the shaped reference from the vehicle's state; returns where it will stop."""
-        self.reset(x[0], x[1], x[2], x[6], x[7], x[8])
-        return tuple(s.stopping_point(self._shaper_limits) for s in self.shapers)
+        self.start_from(x)
+        return tuple(s.stopping_point(self.shaper_limits) for s in self.shapers)
+
+    def _follow(self, x, horizontal: bool, vertical: bool) -> None:
+        sl = self.shaper_limits
+        if horizontal:
+            a_x, a_y = hover_acceleration(x)
+            self.shapers[0].reset(x[0], x[6], a_x, sl)
+            self.shapers[1].reset(x[1], x[7], a_y, sl)
+        if vertical:
+            self.shapers[2].reset(x[2], x[8], 0.0, sl)
+
+    @property
+    def shaper_limits(self) -> ShaperLimits:
+        """The shaper's limits under the current ``limits`` (POS_VEL_MAX, POS_ACC_MAX)."""
+        sl = self._shaper_limits
+        if sl.vel_max != self.limits.vel_max or sl.acc_max != self.limits.acc_max:
+            sl = self._shaper_limits = ShaperLimits(self.limits.vel_max, self.limits.acc_max)
+        return sl
 
     @property
     def shaped_reference(self) -> tuple[float, float, float]:
@@ -99,9 +134,7 @@ class Cascade:
         a_x, a_y = hover_acceleration(x)
         if lim.shaping:
             if dt > 0.0:
-                sl = self._shaper_limits
-                if sl.vel_max != lim.vel_max or sl.acc_max != lim.acc_max:
-                    sl = self._shaper_limits = ShaperLimits(lim.vel_max, lim.acc_max)
+                sl = self.shaper_limits
                 sz.update(ref.z, dt, sl)
                 if ref.horizontal:
                     sx.update(ref.x, dt, sl)
@@ -110,6 +143,17 @@ class Cascade:
             sz.reset(ref.z)
             sx.reset(ref.x)
             sy.reset(ref.y)
+        if ref.horizontal and lim.leash > 0.0:
+            # The leash (position.leash_scale): beyond it the reference is pulled toward the
+            # vehicle, keeping its acceleration, so the PD's demand stays where the attitude
+            # loop can follow it and the shaper brings the vehicle home.
+            e_x, e_y = x[0] - sx.r, x[1] - sy.r
+            de_x, de_y = x[6] - sx.v, x[7] - sy.v
+            s = leash_scale(e_x, de_x, e_y, de_y, g, lim.leash)
+            if s < 1.0:
+                sl = self.shaper_limits
+                sx.shift((1.0 - s) * e_x, (1.0 - s) * de_x, sl)
+                sy.shift((1.0 - s) * e_y, (1.0 - s) * de_y, sl)
         q_x = q_y = q_z = dq_x = dq_y = 0.0
         if lim.comp_xy or lim.comp_z or lim.comp_att:
             obs = self._compensator()
@@ -129,10 +173,9 @@ class Cascade:
                 x, a_x, a_y, sx.r, sy.r, sx.v, sy.v, sx.a, sy.a, g, lim, q_x, q_y, dq_x, dq_y
             )
         else:
-            # Released: the paper's attitude step; the horizontal shapers wait where the
-            # vehicle is, so re-engaging the loop does not jump.
-            sx.reset(x[0])
-            sy.reset(x[1])
+            # Released: the paper's attitude step; the horizontal shapers follow the vehicle,
+            # so re-engaging the loop starts from where it is and how it moves.
+            self._follow(x, horizontal=True, vertical=False)
             m = ATTITUDE_REF_MAX
             phi_r, theta_r = min(max(ref.phi, -m), m), min(max(ref.theta, -m), m)
             phid_r = thetad_r = 0.0

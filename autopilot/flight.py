@@ -222,8 +222,8 @@ class FlightController:
         if z < 0.0:
             return False, f"setpoint ignored: {z:g} m is below home"
         ref = self.sim.reference
-        if not ref.horizontal:  # leaving an attitude step: start from where the vehicle is
-            self.sim.cascade.reset(self.state[0], self.state[1], ref.z)
+        if not ref.horizontal:  # leaving an attitude step: start from the vehicle's motion
+            self.sim.cascade.start_from(self.state, vertical=False)
         ref.horizontal = True
         ref.x, ref.y, ref.z = x, y, z
         if psi is not None:

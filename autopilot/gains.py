@@ -57,6 +57,7 @@ class Limits:
     shaping: bool = True  # shape position steps (autopilot/shaping.py)
     vel_max: float = 2.0  # m/s, shaped reference speed
     acc_max: float = 3.0  # m/s², shaped reference acceleration
+    leash: float = 6.0 * 0.5236  # rad, largest tilt demand of the position PD (0: no leash)
     comp_xy: float = 0.0  # rad/s, observer bandwidth of x and y; 0 = off
     comp_z: float = 0.0  # rad/s, of z; 0 = off
     comp_att: float = 0.0  # rad/s, of roll, pitch and yaw; 0 = off
@@ -75,6 +76,7 @@ class Limits:
             shaping=bool(p["POS_SHAPE"]),
             vel_max=p["POS_VEL_MAX"],
             acc_max=p["POS_ACC_MAX"],
+            leash=p["POS_LEASH"] * p["ATT_TILT_MAX"],
             comp_xy=p["COMP_XY_F"] if p["COMP_XY"] else 0.0,
             comp_z=p["COMP_Z_F"] if p["COMP_Z"] else 0.0,
             comp_att=p["COMP_ATT_F"] if p["COMP_ATT"] else 0.0,

@@ -179,3 +179,67 @@ def warnings_for(g: Gains, lim: Limits, af: Airframe, min_damping: float = 0.15)
         elif p.damping < min_damping:
             out.append(f"{p.axis} loop badly damped (damping {p.damping:.2f})")
     return out
+
+
+def circle_criterion_holds(
+    g: Gains,
+    lim: Limits,
+    af: Airframe,
+    k1: float,
+    delay_s: float,
+    headings: int = 13,
+    w: np.ndarray | None = None,
+) -> bool:
+    """Whether the multivariable circle criterion proves the horizontal cascade absolutely
+    stable for every memoryless tilt limit in the sector [k1, 1], at every heading.
+
+    The loop is cut at the tilt limit (``position.limit_tilt``, one per body axis): its input
+    is the PD's demand, rotated into the body frame, and its output the tilt reference the
+    attitude loops track. What is left is linear: ``H(s)`` (2×2, body pitch and roll) maps the
+    limited references back to the demand through the inner loops (error-rate D term, as
+    ``closed_loop_matrix``), the hover model x'' = g·theta, y'' = -g·phi rotated by the heading,
+    the outer PDs, and a lumped delay ``delay_s`` [s] for the loops' sampling. The criterion
+    asks that (I + H)(I + k1·H)^-1 be strictly positive real: its Hermitian part positive
+    definite at every frequency. ``H`` is stable under the linear gain k1 (the outer loops
+    have no phase crossover, ``loop_margins``), which the criterion also needs.
+    """
+    if not lim.error_rate_d:
+        return False  # the measured-rate D term is unstable already in the linear loop
+    w = np.logspace(-3, 4, 4000) if w is None else w
+    s = 1j * w
+    b_p, b_r = af.arm_length / af.Iyy, af.arm_length / af.Ixx
+    lag = np.exp(-s * delay_s)
+    t_p = b_p * (g.pitch_kd * s + g.pitch_kp) / (s**2 + b_p * g.pitch_kd * s + b_p * g.pitch_kp)
+    t_r = b_r * (g.roll_kd * s + g.roll_kp) / (s**2 + b_r * g.roll_kd * s + b_r * g.roll_kp)
+    c_x, c_y = g.x_kp + g.x_kd * s, g.y_kp + g.y_kd * s
+    eye = np.eye(2)[None]
+    for psi in np.linspace(0.0, math.pi, headings):
+        c, sn = math.cos(psi), math.sin(psi)
+        rot = np.array([[c, -sn], [sn, c]])  # world demand (a, b) -> body (theta_r, phi_r)
+        acc = np.array([[c, sn], [sn, -c]])  # body tilt -> world (x'', y'') / g
+        # demand = -H · limited reference, with H = -rot · diag(-C_x, C_y) · g/s² · acc · T
+        H = np.zeros((len(w), 2, 2), dtype=complex)
+        for i in range(2):
+            for j in range(2):
+                H[:, i, j] = (
+                    -(rot[i, 0] * -c_x * acc[0, j] + rot[i, 1] * c_y * acc[1, j])
+                    * G
+                    / s**2
+                    * (t_p if j == 0 else t_r)
+                    * lag
+                )
+        Z = (eye + H) @ np.linalg.inv(eye + k1 * H)
+        herm = 0.5 * (Z + np.conj(np.transpose(Z, (0, 2, 1))))
+        if not np.all(np.linalg.eigvalsh(herm)[:, 0] > 0.0):
+            return False
+    return True
+
+
+def leash_sector(lim: Limits) -> float:
+    """The least ratio of the smooth tilt limit's output to its input over the demands the
+    leash allows, |d| <= leash: tanh(L/m)·m/L. Without a leash the demand is unbounded and
+    the ratio falls to 0, where no circle criterion holds for a loop with two integrators."""
+    if lim.leash <= 0.0 or not lim.smooth_tilt:
+        return 0.0
+    r = lim.leash / lim.tilt_max
+    return math.tanh(r) / r

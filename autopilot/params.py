@@ -115,6 +115,15 @@ _SETTINGS = [
     _p("POS_VEL_MAX", 2.0, "m/s", 0.05, 50, "shaped reference speed limit, per axis"),
     _p("POS_ACC_MAX", 3.0, "m/s²", 0.05, 50, "shaped reference acceleration limit, per axis"),
     _p(
+        "POS_LEASH",
+        6.0,
+        "",
+        0.0,
+        9.0,
+        "largest tilt demand of the position PD, in ATT_TILT_MAX: beyond it the shaped "
+        "reference is pulled toward the vehicle (docs/recovery.md); 0 off",
+    ),
+    _p(
         "ATT_D_MODE",
         0,
         "",

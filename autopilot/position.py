@@ -65,6 +65,10 @@ def tilt_references(
     [m], velocity [m/s] and acceleration [m/s²]; ``q_x``, ``q_y``: estimated equivalent
     disturbance [rad of world-frame tilt, x'' = g(A_x + q_x)], subtracted by the compensator,
     and ``dq_x``, ``dq_y`` its rate [rad/s], which the reference rates need.
+
+    On the leash (``leash_scale``), the PD's demand sits on the circle of radius
+    ``lim.leash``: the cascade drags the reference each tick so it cannot grow, so the part
+    of its rate that points outward is not passed to the attitude loop.
     """
     psi = x[5]
     psid = x[11]
@@ -73,10 +77,17 @@ def tilt_references(
     cpsi, spsi = math.cos(psi), math.sin(psi)
     dde_x = a_x + G * q_x - ar_x  # x'' = g(A_x + q_x): the estimate completes the model
     dde_y = a_y + G * q_y - ar_y
-    a = -(g.x_kp * e_x + g.x_kd * de_x) - q_x  # eq. (6): theta_r at yaw 0
-    b = g.y_kp * e_y + g.y_kd * de_y + q_y  # eq. (6): phi_r at yaw 0 (y'' = -g phi)
-    da = -(g.x_kp * de_x + g.x_kd * dde_x) - dq_x
-    db = g.y_kp * de_y + g.y_kd * dde_y + dq_y
+    a = -(g.x_kp * e_x + g.x_kd * de_x)  # eq. (6): theta_r at yaw 0
+    b = g.y_kp * e_y + g.y_kd * de_y  # eq. (6): phi_r at yaw 0 (y'' = -g phi)
+    da = -(g.x_kp * de_x + g.x_kd * dde_x)
+    db = g.y_kp * de_y + g.y_kd * dde_y
+    if lim.leash > 0.0:
+        n2 = a * a + b * b
+        outward = a * da + b * db
+        if outward > 0.0 and n2 >= (lim.leash * (1.0 - 1e-9)) ** 2:
+            da -= outward / n2 * a
+            db -= outward / n2 * b
+    a, b, da, db = a - q_x, b + q_y, da - dq_x, db + dq_y
     theta_r = a * cpsi - b * spsi
     phi_r = a * spsi + b * cpsi
     thetad_r = da * cpsi - db * spsi - phi_r * psid
@@ -84,6 +95,24 @@ def tilt_references(
     theta_r, thetad_r = limit_tilt(theta_r, thetad_r, lim.tilt_max, lim.smooth_tilt)
     phi_r, phid_r = limit_tilt(phi_r, phid_r, lim.tilt_max, lim.smooth_tilt)
     return phi_r, theta_r, phid_r, thetad_r
+
+
+def leash_scale(e_x: float, de_x: float, e_y: float, de_y: float, g: Gains, leash: float) -> float:
+    """The factor s <= 1 by which the horizontal errors [m, m/s] must shrink for eq. (6)'s
+    tilt demand |(k_x^p e_x + k_x^d de_x, k_y^p e_y + k_y^d de_y)| [rad] to be at most
+    ``leash`` [rad]; 1 when it is already (or ``leash`` is 0, off).
+
+    The cascade moves the shaped reference to the vehicle's position and velocity minus the
+    scaled errors. So the vehicle is never further from its reference than the attitude loop
+    can follow, as ArduPilot's position controller limits its error (AC_P_2D's error_max),
+    and the shaper, not a saturated PD, brings it to its target: see docs/recovery.md.
+    """
+    if leash <= 0.0:
+        return 1.0
+    a = g.x_kp * e_x + g.x_kd * de_x
+    b = g.y_kp * e_y + g.y_kd * de_y
+    n = math.sqrt(a * a + b * b)  # not hypot: numba's differs from CPython's in the last bit
+    return 1.0 if n <= leash else leash / n
 
 
 def limit_tilt(r: float, rd: float, m: float, smooth: bool) -> tuple[float, float]:

@@ -38,16 +38,32 @@ class AxisShaper:
     def __init__(self, r: float = 0.0) -> None:
         self.reset(r)
 
-    def reset(self, r: float, v: float = 0.0, lim: ShaperLimits | None = None) -> None:
-        """Start at position ``r`` [m] moving steadily at ``v`` [m/s].
+    def reset(
+        self, r: float, v: float = 0.0, a: float = 0.0, lim: ShaperLimits | None = None
+    ) -> None:
+        """Start at position ``r`` [m], velocity ``v`` [m/s] and acceleration ``a`` [m/s²].
 
-        Moving steadily, the smoothing filter trails its input by 2v/w_f; starting the
-        square-root stage that far ahead keeps the reference acceleration at zero, where
-        starting both together would ask for -2·w_f·v (-32 m/s² at 2 m/s) at once.
+        The square-root stage is put where the smoothing filter has it in steady motion:
+        r_s = r + (a + 2·w·v)/w² makes the filter's acceleration a, and v_s = v + 2·a/w its
+        jerk zero. Starting both stages at r instead would ask for -2·w_f·v at once
+        (-32 m/s² at 2 m/s): a vehicle caught moving would be kicked, not caught.
         """
-        lag = 2.0 * v / (lim or ShaperLimits()).w_f
-        self.r, self.v, self.a = r, v, 0.0
-        self._r_s, self._v_s = r + lag, v  # square-root stage
+        w = (lim or ShaperLimits()).w_f
+        self.r, self.v, self.a = r, v, a
+        self._r_s = r + (a + 2.0 * w * v) / (w * w)  # square-root stage
+        self._v_s = v + 2.0 * a / w
+
+    def shift(self, dr: float, dv: float, lim: ShaperLimits) -> None:
+        """Move the reference by ``dr`` [m] and its velocity by ``dv`` [m/s], keeping its
+        acceleration and both stages' relative state (the leash, ``cascade.py``). A reset
+        from the moved state instead would rebuild the square-root stage from the
+        acceleration each tick, and done every tick that feeds back: the acceleration grows
+        without bound (measured: -0.1 to -1500 m/s² in 0.4 s)."""
+        w = lim.w_f
+        self.r += dr
+        self.v += dv
+        self._r_s += dr + 2.0 * dv / w
+        self._v_s += dv
 
     def stopping_point(self, lim: ShaperLimits) -> float:
         """Where the reference comes to rest if its target is put there now [m]."""
@@ -70,3 +86,23 @@ class AxisShaper:
         self.a = w * w * (self._r_s - self.r) - 2.0 * w * self.v
         self.v += self.a * dt
         self.r += self.v * dt
+
+    def arrival_bound(self, target: float, lim: ShaperLimits, tol: float = 0.05) -> float:
+        """An upper bound [s] on when the filtered reference has come to rest within ``tol``
+        [m] of ``target``, from the shaper's state now.
+
+        Each term is one phase of the square-root stage, taken at its worst: braking from
+        its speed at ``acc_max`` (|v|/a); travelling from the farthest point it can reach
+        (the stopping point) to the target, accelerating, cruising at ``vel_max`` and
+        braking (D/v_max + v_max/a, which also bounds the 2·sqrt(D/a) of a short move); the
+        exponential approach at rate k from the a/k² linear zone down to ``tol``; and the
+        critically damped filter's settling, 6/w_f (its residue after t is (1 + w·t)e^(-w·t),
+        below 2 % at 6/w).
+        """
+        a, vm = lim.acc_max, lim.vel_max
+        v = self._v_s
+        stop = self._r_s + v * abs(v) / (2.0 * a)
+        distance = abs(target - stop)
+        linear = a / (lim.k * lim.k)
+        tail = math.log(max(linear, tol) / tol) / lim.k
+        return abs(v) / a + distance / vm + vm / a + tail + 6.0 / lim.w_f

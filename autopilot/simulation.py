@@ -94,7 +94,7 @@ class Simulation:
         self._omega = STOPPED
         x0 = self.plant.state
         self.reference = Reference(x=x0[0], y=x0[1], z=x0[2], psi=x0[5])
-        self.cascade.reset(x0[0], x0[1], x0[2])
+        self.cascade.start_from(x0)
         self._configure()
 
     @property

@@ -94,3 +94,27 @@ def test_recording_equals_stepping_and_its_flags_are_the_extremes():
     np.testing.assert_array_equal(a.states, b.states)
     np.testing.assert_array_equal(flags[:, 0], np.max(np.abs(full[1:, :, 3:5]), axis=(0, 2)))
     np.testing.assert_array_equal(flags[:, 1], np.min(full[1:, :, 2], axis=0))
+
+
+MOVING = (0.5, -0.3, 10.0, 0.2, -0.3, 2.0, 8.0, -5.0, 0.5, 0.1, 0.0, -0.2)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{}, {"POS_LEASH": 1.0}, {"POS_X_KP": 30.0, "DIST_KIND": 3, "SIM_MASS_SCALE": 1.3}],
+    ids=["start-from-motion", "short-leash", "leash-under-disturbance"],
+)
+def test_batch_equals_reference_from_a_moving_state(params):
+    """The kernel's start from the vehicle's motion (Cascade.start_from) and its leash
+    (position.leash_scale, AxisShaper.shift) against the readable cascade, engaged hard."""
+    ref = Reference(x=0.0, y=0.0, z=10.0, psi=0.0)
+    batch = BatchSimulation([Case(ParameterSet(params), MOVING, ref)], DURATION)
+    got = batch.run(DURATION, record_every=100)[:, 0]
+    sim = Simulation(ParameterSet(params), state=MOVING, backend="numba")
+    sim.reference.x, sim.reference.y, sim.reference.z, sim.reference.psi = 0.0, 0.0, 10.0, 0.0
+    want = [sim.state]
+    for _ in range(round(DURATION * 1000) // 100):
+        for _ in range(100):
+            sim.step()
+        want.append(sim.state)
+    np.testing.assert_allclose(got, np.array(want), rtol=1e-9, atol=1e-9)

@@ -96,13 +96,27 @@ def _steady(axis, smooth, plant=None, mix=0, seeds=16):
 
 @pytest.mark.xdist_group("cores")  # the batch stepper on every core
 def test_smooth_tilt_limit_keeps_x_from_limit_cycling():
-    """Table I under the paper's disturbance, 16 seeds: with the clamp the tilt reference
-    crosses the band below the limit between ticks without its rate (position.limit_tilt),
-    and x limit-cycles in 5 seeds of the nominal plant and in all 16 of a vehicle 30 % heavy
-    (20 % more inertia). Smooth, the nominal plant holds x within 4 cm in every seed, and so
-    does the heavy one with the attitude-first mixer."""
-    assert (_steady("x", 0) > 0.1).sum() >= 3
+    """Table I under the paper's disturbance, 16 seeds, without the leash (POS_LEASH 0): with
+    the clamp the tilt reference crosses the band below the limit between ticks without its
+    rate (position.limit_tilt), and x limit-cycles in 5 seeds of the nominal plant and in all
+    16 of a vehicle 30 % heavy (20 % more inertia). Smooth, the nominal plant holds x within
+    4 cm in every seed, and so does the heavy one with the attitude-first mixer."""
+    off = {"POS_LEASH": 0.0}
+    assert (_steady("x", 0, off) > 0.1).sum() == 5
+    assert _steady("x", 1, off).max() < 0.05
+    assert (_steady("x", 0, {**HEAVY, **off}) > 0.1).sum() == 16
+    assert (_steady("x", 1, {**HEAVY, **off}) > 0.1).sum() == 2  # thrust first runs out
+    assert _steady("x", 1, {**HEAVY, **off}, mix=1).max() < 0.05
+
+
+@pytest.mark.xdist_group("cores")
+def test_the_leash_stops_what_is_left_of_the_deep_saturation():
+    """The same with the leash (the default): it caps the PD's demand, so no seed runs away.
+    The clamp still jumps the band on the nominal plant, but in 2 seeds (at most 0.32 m RMS,
+    against 3.1 m), and the heavy vehicle flying thrust first is off by 0.13 m at worst in
+    1 seed, against 0.55 m in 2."""
+    clamp = _steady("x", 0)
+    assert (clamp > 0.1).sum() == 2 and clamp.max() < 0.35
+    heavy = _steady("x", 1, HEAVY)
+    assert (heavy > 0.1).sum() == 1 and heavy.max() < 0.15
     assert _steady("x", 1).max() < 0.05
-    assert (_steady("x", 0, HEAVY) > 0.1).sum() >= 12
-    assert (_steady("x", 1, HEAVY) > 0.1).sum() <= 3  # thrust first still runs out, at times
-    assert _steady("x", 1, HEAVY, mix=1).max() < 0.05

@@ -64,6 +64,9 @@ def small(**scenario):
         ({"report": {"by": "SIM_IZZ_SCALE"}}, "not a sampled input"),
         ({"report": {"map": ["POS_X_KP"]}}, "two sampled inputs"),
         ({"extra": {}}, "unknown section"),
+        ({"sample": {"speed": {"uniform": [0, 5]}}}, "input of a recover campaign only"),
+        ({"scenario": {"kind": "spin"}}, "kind must be one of"),
+        ({"scenario": {"kind": "recover"}}, "takes no axis or step"),
     ],
 )
 def test_bad_campaign_files_are_refused_with_the_reason(edit, message):
@@ -145,6 +148,60 @@ def test_a_diverging_flight_is_flagged_and_has_no_metrics():
     assert all(math.isnan(rows[k][0]) for k in METRICS)
     stable = run_chunk(task_of(small(samples=2, chunk=2), 0, 2))
     assert stable["diverged"] == [0, 0]
+
+
+RECOVER = {
+    "scenario": {"kind": "recover", "duration": 12.0, "samples": 4, "chunk": 4},
+    "params": {"tilt": 0.3, "course": 0.7},
+    "sample": {"speed": {"grid": [0.0, 6.0, 2]}, "heading_error": {"grid": [0.0, 2.5, 2]}},
+    "report": {"map": ["speed", "heading_error"]},
+}
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        ({"params": {"speed": 80.0}}, "outside"),
+        ({"sample": {"speed": {"uniform": [55.0, 60.0]}}}, "outside its range"),
+        ({"report": {"metric": "overshoot_pct"}}, "metric must be one of"),
+    ],
+)
+def test_bad_recover_campaigns_are_refused(edit, message):
+    doc = {k: dict(v) for k, v in RECOVER.items()}
+    for section, values in edit.items():
+        doc[section] = {**doc.get(section, {}), **values}
+    with pytest.raises(ConfigError, match=message):
+        sweep_config.parse(doc)
+
+
+@pytest.mark.xdist_group("cores")
+def test_a_recover_row_is_the_flight_the_reference_simulation_flies():
+    """The kernel's convergence time against the readable Simulation started from the same
+    moving, tilted, mis-headed state, judged at the same instants by the same tolerances."""
+    from autopilot.recovery import POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE
+    from autopilot.simulation import Simulation
+    from tools.sweep import HOLD_S, RECORD_EVERY, recovery_state
+
+    config = sweep_config.parse(RECOVER)
+    rows = run_chunk(task_of(config, 0, 4))
+    assert rows["converged"] == [1, 1, 1, 1] and rows["within_bound"] == [1, 1, 1, 1]
+    for i in range(4):
+        values = {**config.fixed, **{k: v[i] for k, v in config.inputs(0, 4).items()}}
+        sim = Simulation(state=recovery_state(values), backend="numba")
+        sim.reference.psi = 0.0  # hold facing north
+        last_out = -1.0
+        for k in range(round(config.duration * 1000) // RECORD_EVERY + 1):
+            x = sim.state
+            d = math.dist(x[:3], (0.0, 0.0, 10.0))
+            v = math.hypot(x[6], x[7], x[8])
+            e_psi = abs((x[5] + math.pi) % (2 * math.pi) - math.pi)
+            if not (d < POSITION_TOLERANCE and v < SPEED_TOLERANCE and e_psi < YAW_TOLERANCE):
+                last_out = k * RECORD_EVERY / 1000
+            for _ in range(RECORD_EVERY):
+                sim.step()
+        assert rows["converge_time_s"][i] == pytest.approx(last_out + RECORD_EVERY / 1000)
+        assert rows["converge_time_s"][i] <= min(rows["bound_s"][i], config.duration - HOLD_S)
+    assert rows["converge_time_s"][3] > rows["converge_time_s"][0]  # 6 m/s takes longer
 
 
 # -- rows, reproducibility and resume --------------------------------------------------------

@@ -16,6 +16,14 @@ Contract of the parts:
 A flight *diverged* when its state stopped being finite, it tilted past 1.5 rad (the paper
 bounds |phi|, |theta| < pi/2), it touched the ground (it starts hovering at 10 m), or the
 stepped axis strayed more than 10 step amplitudes from its reference. Its metrics are NaN.
+
+A *recover* flight (``kind = "recover"``) *converged* when it stayed within the tolerances of
+``autopilot/recovery.py`` (0.1 m, 0.1 m/s, 0.05 rad of yaw) of its hold point over the last
+``HOLD_S`` of the flight; ``converge_time_s`` is when it entered them for good, ``bound_s``
+what ``recovery.bound_from_state`` promises from its starting state, and ``within_bound``
+whether it converged by then. It *settled* when it stayed slower than 0.1 m/s over that
+time, wherever it was: on a plant heavier than the controller believes, the PD holds an
+offset of Δm·g/k_z^p below the hold point (0.14 m at 1.4x) and settles without converging.
 """
 
 from __future__ import annotations
@@ -34,17 +42,20 @@ from pathlib import Path
 import numpy as np
 
 from tools.progress import Progress
-from tools.sweep_config import METRICS, SweepConfig
+from tools.sweep_config import METRICS, RECOVERY_INPUTS, SweepConfig
 
 RECORD_EVERY = 5  # ticks between samples of the stepped axis (200 Hz at the default rate)
 TILT_LIMIT = 1.5  # rad
 RUNAWAY = 10.0  # step amplitudes
 AXIS_COLUMN = {"x": 0, "y": 1, "z": 2}
+HOLD_S = 2.0  # s a recover flight must stay converged at its end
+HOVER_Z = 10.0  # m
 
 
 def task_of(config: SweepConfig, start: int, stop: int, threads: int = 0) -> dict:
     """What a worker needs to fly samples [start, stop): plain data, no config parsing."""
     return {
+        "kind": config.kind,
         "axis": config.axis,
         "step": config.step,
         "duration": config.duration,
@@ -69,14 +80,31 @@ def prepare_chunk(task: dict) -> tuple[dict, object]:
 
     inputs = task["inputs"]
     n = len(next(iter(inputs.values()))) if inputs else 0
-    hover = hover_state()
+    hover = hover_state(HOVER_Z)
     ref = Reference(z=hover[2])
-    setattr(ref, task["axis"], getattr(ref, task["axis"]) + task["step"])
+    recover = task.get("kind") == "recover"
+    if not recover:
+        setattr(ref, task["axis"], getattr(ref, task["axis"]) + task["step"])
     cases = []
     for i in range(n):
         values = {**task["fixed"], **{k: v[i] for k, v in inputs.items()}}
-        cases.append(Case(ParameterSet(values), hover, ref))
+        start = recovery_state(values) if recover else hover
+        params = {k: v for k, v in values.items() if k not in RECOVERY_INPUTS}
+        cases.append(Case(ParameterSet(params), start, ref))
     return task, BatchSimulation(cases, task["duration"])
+
+
+def recovery_state(values: dict) -> tuple[float, ...]:
+    """The starting state of a recover flight (NWU, 12): at the hold point, 10 m up, moving
+    at ``speed`` toward ``course``, tilted by ``tilt`` toward it (accelerating that way, as
+    after an attitude step), facing ``heading_error`` off the reference's north."""
+    speed, course = values.get("speed", 0.0), values.get("course", 0.0)
+    psi, tilt = values.get("heading_error", 0.0), values.get("tilt", 0.0)
+    # Tilts whose hover-model acceleration (position.hover_acceleration) points along the
+    # course: [theta, -phi] = tilt·(cos, sin)(course - psi).
+    theta, phi = tilt * math.cos(course - psi), -tilt * math.sin(course - psi)
+    return (0.0, 0.0, HOVER_Z, phi, theta, psi, speed * math.cos(course),
+            speed * math.sin(course), 0.0, 0.0, 0.0, 0.0)  # fmt: skip
 
 
 def fly_chunk(prepared: tuple[dict, object]) -> dict[str, list]:
@@ -89,6 +117,8 @@ def fly_chunk(prepared: tuple[dict, object]) -> dict[str, list]:
     task, batch = prepared
     if task.get("threads"):
         numba.set_num_threads(min(task["threads"], numba.config.NUMBA_NUM_THREADS))
+    if task.get("kind") == "recover":
+        return _score_recovery(task, batch)
     step = task["step"]
     Y, flags = batch.record(task["duration"], RECORD_EVERY, AXIS_COLUMN[task["axis"]])
     n = Y.shape[1]
@@ -109,8 +139,47 @@ def fly_chunk(prepared: tuple[dict, object]) -> dict[str, list]:
     return out
 
 
+def _score_recovery(task: dict, batch) -> dict[str, list]:
+    from autopilot.gains import Gains, Limits
+    from autopilot.params import ParameterSet
+    from autopilot.recovery import bound_from_state
+    from sitl.airframe import Airframe
+
+    duration = task["duration"]
+    starts = batch.states.copy()
+    _, flags = batch.record(duration, RECORD_EVERY, 0)
+    n = starts.shape[0]
+    finite = np.isfinite(batch.states).all(axis=1) & np.isfinite(flags).all(axis=1)
+    diverged = ~finite | (flags[:, 0] > TILT_LIMIT) | (flags[:, 1] <= 0.0)
+    period = RECORD_EVERY * batch.dt
+    converge = np.where(flags[:, 2] < 0, 0.0, flags[:, 2] + period)
+    converged = ~diverged & (converge <= duration - HOLD_S)
+    settle = np.where(flags[:, 4] < 0, 0.0, flags[:, 4] + period)
+    settled = ~diverged & (settle <= duration - HOLD_S)
+    af = Airframe()
+    bounds = []
+    for i in range(n):
+        values = {**task["fixed"], **{k: v[i] for k, v in task["inputs"].items()}}
+        p = ParameterSet({k: v for k, v in values.items() if k not in RECOVERY_INPUTS})
+        bounds.append(bound_from_state(starts[i], (0.0, 0.0, HOVER_Z), Gains.from_params(p),
+                                       Limits.from_params(p), af))  # fmt: skip
+    bound = np.array(bounds)
+    out: dict[str, list] = {"sample": list(range(task["start"], task["start"] + n))}
+    for k, v in task["inputs"].items():
+        out[k] = [float(x) for x in v]
+    out["converge_time_s"] = np.where(converged, converge, np.nan).tolist()
+    out["settle_time_s"] = np.where(settled, settle, np.nan).tolist()
+    out["bound_s"] = bound.tolist()
+    out["converged"] = converged.astype(int).tolist()
+    out["settled"] = settled.astype(int).tolist()
+    out["within_bound"] = (converged & (converge <= bound)).astype(int).tolist()
+    out["max_error_m"] = np.where(diverged, np.nan, flags[:, 3]).tolist()
+    out["diverged"] = diverged.astype(int).tolist()
+    return out
+
+
 def columns(config: SweepConfig) -> list[str]:
-    return ["sample", *config.input_names, *METRICS, "diverged"]
+    return ["sample", *config.input_names, *config.metrics, "diverged"]
 
 
 class Rows:
@@ -350,6 +419,8 @@ def _dask(connection: _Cluster, config: SweepConfig, todo):
 
 def summary(config: SweepConfig, data: dict[str, np.ndarray]) -> str:
     """Quantiles per metric over the flights that did not diverge, and divergence rates."""
+    if config.kind == "recover":
+        return recovery_summary(config, data)
     n = len(data["sample"])
     div = data["diverged"].astype(bool)
     lines = [
@@ -408,3 +479,68 @@ def divergence_table(
         row = " ".join(f"{c:>{width}}" for c in cells)
         lines.append(f"[{edges[b]:7.3g}, {edges[b + 1]:7.3g}]   {row}")
     return lines
+
+
+def recovery_summary(config: SweepConfig, data: dict[str, np.ndarray]) -> str:
+    """Shares converged and within the bound, quantiles of the times, and the convergence map
+    over ``[report] map`` for each value of ``split``."""
+    n = len(data["sample"])
+    conv, within = data["converged"].astype(bool), data["within_bound"].astype(bool)
+    div = data["diverged"].astype(bool)
+
+    def pct(m):
+        return 100.0 * m.mean() if len(m) else math.nan
+
+    lines = [
+        f"{n} recover flights, {config.duration:g} s each: converged {conv.sum()} "
+        f"({pct(conv):.2f} %), within their bound {within.sum()} ({pct(within):.2f} %), "
+        f"diverged {div.sum()} ({pct(div):.2f} %)",
+        "",
+        f"{'metric':<18} {'p5':>10} {'median':>10} {'p95':>10} {'max':>10}",
+    ]
+    settled = data["settled"].astype(bool)
+    lines.insert(1, f"settled (came to rest anywhere) {settled.sum()} ({pct(settled):.2f} %)")
+    for k in ("converge_time_s", "settle_time_s", "bound_s", "max_error_m"):
+        v = data[k][np.isfinite(data[k])]
+        q = [*np.quantile(v, [0.05, 0.5, 0.95]), v.max()] if len(v) else [math.nan] * 4
+        lines.append(f"{k:<18} " + " ".join(f"{x:10.4g}" for x in q))
+    rep = config.report
+    if rep.split:
+        lines += ["", f"{rep.split:<16} {'flights':>8} {'converged':>10} {'in bound':>9} "
+                  f"{'settled':>8} {'diverged':>9}"]  # fmt: skip
+        for g in np.unique(data[rep.split]):
+            m = data[rep.split] == g
+            lines.append(f"{g:<16.4g} {m.sum():8d} {pct(conv[m]):9.1f}% {pct(within[m]):8.1f}% "
+                         f"{pct(settled[m]):7.1f}% {pct(div[m]):8.1f}%")  # fmt: skip
+    if rep.map:
+        lines += ["", *convergence_map(data, rep.map, rep.split, rep.metric)]
+    return "\n".join(lines)
+
+
+def convergence_map(
+    data: dict[str, np.ndarray],
+    axes: tuple[str, str],
+    split: str | None,
+    metric: str = "converged",
+) -> list[str]:
+    """% of flights ``metric`` (converged, settled, within_bound) per value of ``axes[0]``
+    (rows) and ``axes[1]`` (columns), one Markdown table per value of ``split``."""
+    rows, cols = (np.unique(data[a]) for a in axes)
+    groups = [None] if split is None else np.unique(data[split]).tolist()
+    conv = data[metric].astype(bool)
+    out = []
+    for g in groups:
+        sel = np.ones(len(conv), bool) if g is None else data[split] == g
+        out.append(f"% {metric}, {axes[0]} down, {axes[1]} across"
+                   + ("" if g is None else f", {split} = {g:g}"))  # fmt: skip
+        out.append("")
+        out.append(f"| {axes[0]} \\ {axes[1]} | " + " | ".join(f"{c:.3g}" for c in cols) + " |")
+        out.append("|---" * (len(cols) + 1) + "|")
+        for r in rows:
+            cells = []
+            for c in cols:
+                m = sel & (data[axes[0]] == r) & (data[axes[1]] == c)
+                cells.append(f"{100.0 * conv[m].mean():.0f}" if m.any() else "")
+            out.append(f"| {r:.3g} | " + " | ".join(cells) + " |")
+        out.append("")
+    return out

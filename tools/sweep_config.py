@@ -1,6 +1,7 @@
 """The campaign file of ``quad-sitl sweep``: scenario, fixed parameters, distributions, report.
 
     [scenario]
+    kind = "step"         # "step" (default) or "recover", below
     axis = "x"            # x, y or z: a position step from hover at 10 m
     step = 1.0            # m
     duration = 10.0       # s of flight per sample
@@ -23,6 +24,13 @@
     split = "COMP_Z"      # ...and per value of this one
     map = ["POS_X_KP", "POS_X_KD"]
     metric = "steady_rms_error"
+
+A ``recover`` campaign flies, instead of a step, the recovery of issue 18: the vehicle at 10 m
+moving at ``speed`` [m/s] toward ``course`` [rad from north, NWU], tilted by ``tilt`` [rad]
+toward it, facing ``heading_error`` [rad] off north, when it is told to hold where it is facing
+north (the shaper starts from its motion, as every entry into position control does). Those
+four are the scenario's inputs, sampled or set in [params] like parameters (default 0), and
+its metrics are ``RECOVERY_METRICS``. It takes no ``axis`` or ``step``.
 
 Distributions: ``uniform = [lo, hi]``, ``loguniform = [lo, hi]``, ``normal = [mean, sd]``,
 ``integers = [lo, hi]`` (hi excluded), ``choice = [v, ...]``, ``grid = [lo, hi, n]``.
@@ -53,6 +61,23 @@ from autopilot.metrics import METRIC_NAMES
 from autopilot.params import SPECS, ParameterError, ParameterSet
 
 AXES = ("x", "y", "z")
+SCENARIOS = ("step", "recover")
+# The recover scenario's own inputs: (lo, hi) of each, SI units (m/s, rad).
+RECOVERY_INPUTS = {
+    "speed": (0.0, 50.0),
+    "course": (-2 * math.pi, 2 * math.pi),
+    "heading_error": (-2 * math.pi, 2 * math.pi),
+    "tilt": (0.0, 1.4),
+}
+RECOVERY_METRICS = (
+    "converge_time_s",
+    "settle_time_s",
+    "bound_s",
+    "converged",
+    "settled",
+    "within_bound",
+    "max_error_m",
+)
 KINDS = {"uniform": 2, "loguniform": 2, "normal": 2, "integers": 2, "choice": None, "grid": 3}
 METRICS = METRIC_NAMES
 MAX_SAMPLES = 100_000_000
@@ -122,6 +147,12 @@ class SweepConfig:
     fixed: dict[str, float]
     distributions: tuple[Distribution, ...]
     report: Report = field(default_factory=Report)
+    kind: str = "step"  # one of SCENARIOS
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        """The columns each flight is scored in."""
+        return RECOVERY_METRICS if self.kind == "recover" else METRICS
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -161,10 +192,15 @@ class SweepConfig:
                 out[name] = np.round(out[name])
         return out
 
+    def parameters(self) -> dict[str, float]:
+        """The fixed values that are parameters (not the recover scenario's inputs)."""
+        return {k: v for k, v in self.fixed.items() if k in SPECS}
+
     def digest(self) -> str:
         """What a resumed sweep must match."""
         blob = json.dumps(
             {
+                "kind": self.kind,
                 "axis": self.axis,
                 "step": self.step,
                 "duration": self.duration,
@@ -202,9 +238,14 @@ def parse(doc: dict) -> SweepConfig:
     if unknown:
         raise ConfigError(f"unknown section(s) {', '.join(sorted(unknown))}")
     sc = dict(doc.get("scenario", {}))
-    allowed = {"axis", "step", "duration", "samples", "seed", "chunk"}
+    allowed = {"kind", "axis", "step", "duration", "samples", "seed", "chunk"}
     if set(sc) - allowed:
         raise ConfigError(f"unknown [scenario] key(s) {', '.join(sorted(set(sc) - allowed))}")
+    kind = sc.get("kind", "step")
+    if kind not in SCENARIOS:
+        raise ConfigError(f"[scenario] kind must be one of {', '.join(SCENARIOS)}, got {kind!r}")
+    if kind == "recover" and {"axis", "step"} & set(sc):
+        raise ConfigError("[scenario] a recover campaign takes no axis or step")
     axis = sc.get("axis", "x")
     if axis not in AXES:
         raise ConfigError(f"[scenario] axis must be one of {', '.join(AXES)}, got {axis!r}")
@@ -226,10 +267,14 @@ def parse(doc: dict) -> SweepConfig:
 
     fixed = {}
     for name, value in doc.get("params", {}).items():
-        _known(name, "[params]")
+        _known(name, "[params]", kind)
         fixed[name] = _number(value, f"[params] {name}")
+    for name, value in fixed.items():
+        lo, hi = _range(name)
+        if name in RECOVERY_INPUTS and not lo <= value <= hi:
+            raise ConfigError(f"[params] {name} = {value:g} is outside [{lo:g}, {hi:g}]")
     try:
-        ParameterSet(fixed)
+        ParameterSet({k: v for k, v in fixed.items() if k in SPECS})
     except ParameterError as e:
         raise ConfigError(f"[params]: {e}") from None
 
@@ -238,7 +283,7 @@ def parse(doc: dict) -> SweepConfig:
     for key, spec in doc.get("sample", {}).items():
         names = tuple(n.strip() for n in key.split(","))
         for n in names:
-            _known(n, "[sample]")
+            _known(n, "[sample]", kind)
             if n == "SIM_RATE_HZ":
                 raise ConfigError(
                     "SIM_RATE_HZ cannot be sampled: a batch shares one clock; set it in [params]"
@@ -261,15 +306,19 @@ def parse(doc: dict) -> SweepConfig:
         if not (isinstance(m, list) and len(m) == 2 and all(n in sampled for n in m)):
             raise ConfigError("[report] map must name two sampled inputs")
         rep["map"] = tuple(m)
-    if rep.get("metric", "steady_rms_error") not in METRICS:
-        raise ConfigError(f"[report] metric must be one of {', '.join(METRICS)}")
+    metrics = RECOVERY_METRICS if kind == "recover" else METRICS
+    rep.setdefault("metric", metrics[0] if kind == "recover" else "steady_rms_error")
+    if rep["metric"] not in metrics:
+        raise ConfigError(f"[report] metric must be one of {', '.join(metrics)}")
     bins = _integer(rep.get("bins", 8), "[report] bins")
     if not 1 <= bins <= 100:
         raise ConfigError("[report] bins must be in [1, 100]")
     rep["bins"] = bins
 
     report = Report(**rep)
-    config = SweepConfig(axis, step, duration, samples, seed, chunk, fixed, tuple(dists), report)
+    config = SweepConfig(
+        axis, step, duration, samples, seed, chunk, fixed, tuple(dists), report, kind
+    )
     _check_ranges(config)
     return config
 
@@ -312,27 +361,38 @@ def _check_ranges(config: SweepConfig) -> None:
     for a, b in config.chunks():
         inputs = config.inputs(a, b)
         for name, values in inputs.items():
-            spec = SPECS[name]
-            outside = (values < spec.minimum) | (values > spec.maximum)
+            lo, hi = _range(name)
+            outside = (values < lo) | (values > hi)
             bad = np.nonzero(outside | ~np.isfinite(values))[0]
             if len(bad):
                 i = int(bad[0])
                 raise ConfigError(
                     f"sample {a + i} draws {name} = {values[i]:g}, outside its range "
-                    f"[{spec.minimum:g}, {spec.maximum:g}] ({len(bad)} such draws in samples "
+                    f"[{lo:g}, {hi:g}] ({len(bad)} such draws in samples "
                     f"{a}..{b - 1}); narrow the distribution"
                 )
-        coupled = bool(COUPLED & set(inputs))
+        params = {n: v for n, v in inputs.items() if n in SPECS}
+        coupled = bool(COUPLED & set(params))
         for i in range(b - a if coupled else 1):
             try:
-                ParameterSet({**config.fixed, **{n: float(v[i]) for n, v in inputs.items()}})
+                ParameterSet({**config.parameters(), **{n: float(v[i]) for n, v in params.items()}})
             except ParameterError as e:
                 raise ConfigError(f"sample {a + i}: {e}") from None
 
 
-def _known(name: str, where: str) -> None:
+def _known(name: str, where: str, kind: str = "step") -> None:
+    if name in RECOVERY_INPUTS and kind == "recover":
+        return
+    if name in RECOVERY_INPUTS:
+        raise ConfigError(f"{where}: {name!r} is an input of a recover campaign only")
     if name not in SPECS:
         raise ConfigError(f"{where}: unknown parameter {name!r} (see `quad-sitl params`)")
+
+
+def _range(name: str) -> tuple[float, float]:
+    if name in RECOVERY_INPUTS:
+        return RECOVERY_INPUTS[name]
+    return SPECS[name].minimum, SPECS[name].maximum
 
 
 def _number(v, where: str) -> float:

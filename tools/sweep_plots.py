@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from tools.plotting import _pyplot
-from tools.sweep_config import METRICS, SweepConfig
+from tools.sweep_config import SweepConfig
 
 LABELS = {
     "percent_error": "final error [%]",
@@ -16,7 +16,15 @@ LABELS = {
     "rise_time_s": "10-90 % rise time [s]",
     "rms_error": "RMS error [m]",
     "steady_rms_error": "RMS error, second half [m]",
+    "converge_time_s": "time to converge [s]",
+    "bound_s": "convergence bound [s]",
+    "converged": "converged [%]",
+    "settled": "settled [%]",
+    "settle_time_s": "time to come to rest [s]",
+    "within_bound": "converged within its bound [%]",
+    "max_error_m": "largest distance from the hold point [m]",
 }
+SHARES = ("converged", "settled", "within_bound")  # 0/1 per flight: maps show their mean as a share
 
 
 def plot_histograms(config: SweepConfig, data: dict[str, np.ndarray], path: Path) -> Path:
@@ -24,8 +32,10 @@ def plot_histograms(config: SweepConfig, data: dict[str, np.ndarray], path: Path
     span more than two decades)."""
     plt = _pyplot()
     ok = ~data["diverged"].astype(bool)
-    fig, axes = plt.subplots(2, 3, figsize=(11, 6))
-    for ax, k in zip(axes.flat, METRICS, strict=True):
+    fig, axes = plt.subplots(2 if len(config.metrics) <= 6 else 3, 3, figsize=(11, 6))
+    for ax in axes.flat[len(config.metrics) :]:
+        ax.set_visible(False)
+    for ax, k in zip(axes.flat, config.metrics, strict=False):
         v = data[k][ok]
         v = v[np.isfinite(v)]
         ax.set_xlabel(LABELS[k])
@@ -42,10 +52,8 @@ def plot_histograms(config: SweepConfig, data: dict[str, np.ndarray], path: Path
         if never:
             ax.set_title(f"never: {never:.1f} %", fontsize=9)
     n, div = len(ok), (~ok).sum()
-    fig.suptitle(
-        f"{n} flights, {config.step:g} m step on {config.axis}: diverged {div} "
-        f"({100 * div / max(n, 1):.2f} %)"
-    )
+    what = "recover" if config.kind == "recover" else f"{config.step:g} m step on {config.axis}"
+    fig.suptitle(f"{n} flights, {what}: diverged {div} ({100 * div / max(n, 1):.2f} %)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -60,8 +68,9 @@ def plot_map(
     path: Path,
     bins: int = 12,
 ) -> Path:
-    """Median of ``metric`` per cell of two inputs (grid points, or equal bins of random
-    draws); cells where any flight diverged are hatched with their divergence rate."""
+    """Median of ``metric`` (the share in %, for the 0/1 ``SHARES``) per cell of two inputs
+    (grid points, or equal bins of random draws); cells where any flight diverged are marked
+    with their divergence rate."""
     plt = _pyplot()
     a, b = data[names[0]], data[names[1]]
     ea, eb = _edges(a, bins), _edges(b, bins)
@@ -76,6 +85,9 @@ def plot_map(
             if not m.any():
                 continue
             rate[j, i] = div[m].mean()
+            if metric in SHARES:
+                med[j, i] = 100.0 * data[metric][m].mean()
+                continue
             v = data[metric][m & ~div]
             v = v[np.isfinite(v)]
             if len(v):
@@ -83,12 +95,13 @@ def plot_map(
     fig, ax = plt.subplots(figsize=(7, 5.5))
     pos = med[np.isfinite(med) & (med > 0)]
     norm = None
-    if len(pos) and pos.max() > 30 * pos.min():
+    if metric not in SHARES and len(pos) and pos.max() > 30 * pos.min():
         from matplotlib.colors import LogNorm
 
         norm = LogNorm(pos.min(), pos.max())
     mesh = ax.pcolormesh(ea, eb, med, shading="flat", norm=norm, cmap="viridis")
-    fig.colorbar(mesh, ax=ax, label=f"median {LABELS[metric]}")
+    label = LABELS[metric] if metric in SHARES else f"median {LABELS[metric]}"
+    fig.colorbar(mesh, ax=ax, label=label)
     for j in range(len(eb) - 1):
         for i in range(len(ea) - 1):
             if rate[j, i] > 0:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.gains import Gains, Limits
 
 
 def wrap_pi(a: float) -> float:

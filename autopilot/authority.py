@@ -27,8 +27,8 @@ better:
   rotors have ample authority.
 
 Both are bounds on the linear model of eq. (4): x'' uses g where the vehicle has T/m, which
-differs from g by as much as the collective does. ``python -m autopilot.authority`` prints
-them for the default airframe and the varied plants of issue 6.
+differs from g by as much as the collective does. ``python -m quad_sitl.autopilot.authority`` prints
+them for the default airframe and the varied plants of the study (``PLANTS``).
 """
 
 from __future__ import annotations
@@ -36,10 +36,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from quad_sitl.sitl.airframe import Airframe, G
 from scipy.linalg import expm
 from scipy.optimize import lsq_linear, minimize
-
-from sitl.airframe import Airframe, G
 
 
 def tilt_acceleration_limit(
@@ -217,11 +216,17 @@ def _dual_optimum(
     return math.sqrt(max(-res.fun, 0.0) * 1e-6), lq, gains
 
 
+# The plants the study varies, unknown to the controller: parameters over the defaults
+# (tools/study.py flies them; simulation.plant_airframe turns them into airframes).
 PLANTS = {
     "nominal": {},
-    "mass +30 %, inertia +20 %": {"mass": 1.3, "Ixx": 1.2, "Iyy": 1.2, "Izz": 1.2},
-    "mass +30 %, inertia -20 %": {"mass": 1.3, "Ixx": 0.8, "Iyy": 0.8, "Izz": 0.8},
-}  # issue 6's plants, as factors for Airframe.scaled
+    "mass +30 %, inertia +20 %": {
+        "SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM_IZZ_SCALE": 1.2
+    },
+    "mass +30 %, inertia -20 %": {
+        "SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 0.8, "SIM_IYY_SCALE": 0.8, "SIM_IZZ_SCALE": 0.8
+    },
+}  # fmt: skip
 READINGS = ("hover", "z first", "full range")
 
 
@@ -246,8 +251,11 @@ def bound_rows(
     ``READINGS`` of the collective, with the alpha [rad/s²] each gives; ``dt`` [s] is the
     long-run bound's step."""
     rows = []
-    for name, factors in PLANTS.items():
-        plant = Airframe().scaled(**factors)
+    from quad_sitl.autopilot.params import ParameterSet
+    from quad_sitl.autopilot.simulation import plant_airframe
+
+    for name, values in PLANTS.items():
+        plant = plant_airframe(ParameterSet(values), Airframe())
         for reading in READINGS:
             alpha = tilt_limit(plant, axis, reading, peak)
             rows.append(

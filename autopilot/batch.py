@@ -17,45 +17,75 @@ sequence is the reference's. The robust compensator (``compensator.py``, COMP_*)
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numba
 import numpy as np
-
-from autopilot import mixer
-from autopilot.cascade import Reference
-from autopilot.compensator import DisturbanceObserver, channels, position_inputs
-from autopilot.gains import Limits
-from autopilot.params import GAIN_NAMES, ParameterSet
-from autopilot.position import hover_acceleration
-from autopilot.recovery import POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE
-from autopilot.shaping import ShaperLimits
-from autopilot.simulation import disturbance_config, plant_airframe
-from sitl import dynamics, fast
-from sitl.airframe import Airframe, G
-from sitl.disturbance import KINDS, Disturbance
-from sitl.jit_cache import drop_stale
+from quad_sitl.autopilot import mixer
+from quad_sitl.autopilot.cascade import Reference
+from quad_sitl.autopilot.compensator import DisturbanceObserver, channels, position_inputs
+from quad_sitl.autopilot.gains import Limits
+from quad_sitl.autopilot.params import GAIN_NAMES, ParameterSet
+from quad_sitl.autopilot.position import hover_acceleration
+from quad_sitl.autopilot.recovery import POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE
+from quad_sitl.autopilot.shaping import ShaperLimits
+from quad_sitl.autopilot.simulation import disturbance_config, plant_airframe
+from quad_sitl.sitl import airframe as airframe_module
+from quad_sitl.sitl import dynamics, fast
+from quad_sitl.sitl.airframe import Airframe, G
+from quad_sitl.sitl.disturbance import KINDS, Disturbance
+from quad_sitl.sitl.jit_cache import drop_stale
 
 # Inlined into the tick: called, the same step cost a fifth of the kernel's speed (measured).
 _rk4 = numba.njit(inline="always")(fast.RK4["nonlinear"].py_func)
 _mix = numba.njit(cache=True)(mixer.mix_speeds)
 TWO_PI = 2.0 * math.pi
 
-# State columns: plant state, clipped rotor speeds, 3 shapers x (r, v, a, r_s, v_s),
-# attitude target (phi_r, theta_r, psi_r, phid_r, thetad_r, u_z), t_pos, has_t_pos, tick,
-# then the compensator: 6 observers x (v_prev, x1, x1') in the order x y z roll pitch yaw, the
-# x, y, z observer inputs at the last position tick, and the virtual inputs last applied.
-X, OMEGA, SHAPER, TARGET, T_POS, HAS_T_POS, TICK = 0, 12, 16, 31, 37, 38, 39
-OBS, U_THEN, APPLIED = 40, 58, 61
-N_STATE = 65
-# Parameter columns; COMP holds (on, b, f², a11, a12, a21, a22, b1, b2) per observer.
-(REF, GAINS, LIM, NOMINAL, PLANT, RATES, DIST, COMP) = (0, 4, 16, 27, 31, 40, 43, 53)
-N_COMP = 9
-MIX = COMP + 6 * N_COMP  # 1: the mixer gives roll and pitch priority over thrust
-SMOOTH_TILT = MIX + 1  # 1: position.limit_tilt's tanh; 0: its clamp
-LEASH = SMOOTH_TILT + 1  # rad, gains.Limits.leash (0: off)
-N_PARAM = LEASH + 1
+
+def _columns(*blocks: tuple[str, int]) -> tuple[dict[str, int], int]:
+    """Offsets of named blocks of columns laid end to end, and the total width: the one
+    declaration of a row's layout, so that no offset is numbered by hand."""
+    offsets, at = {}, 0
+    for name, size in blocks:
+        offsets[name] = at
+        at += size
+    return offsets, at
+
+
+# State row: plant state, clipped rotor speeds, 3 shapers x (r, v, a, r_s, v_s), attitude
+# target (phi_r, theta_r, psi_r, phid_r, thetad_r, u_z), t_pos, has_t_pos, tick, then the
+# compensator: 6 observers x (v_prev, x1, x1') in the order x y z roll pitch yaw, the x, y, z
+# observer inputs at the last position tick, and the virtual inputs last applied.
+STATE_COLUMNS, N_STATE = _columns(
+    ("X", 12), ("OMEGA", 4), ("SHAPER", 15), ("TARGET", 6), ("T_POS", 1), ("HAS_T_POS", 1),
+    ("TICK", 1), ("OBS", 18), ("U_THEN", 3), ("APPLIED", 4),
+)  # fmt: skip
+X, OMEGA, SHAPER, TARGET = (STATE_COLUMNS[n] for n in ("X", "OMEGA", "SHAPER", "TARGET"))
+T_POS, HAS_T_POS, TICK = (STATE_COLUMNS[n] for n in ("T_POS", "HAS_T_POS", "TICK"))
+OBS, U_THEN, APPLIED = (STATE_COLUMNS[n] for n in ("OBS", "U_THEN", "APPLIED"))
+N_COMP = 9  # per observer: (on, b·dt, f², a11, a12, a21, a22, b1, b2)
+# Parameter row: the reference (x, y, z, psi), the twelve gains in GAIN_NAMES order, the
+# limits one by one, the nominal airframe (mass, k_f, k_tau, omega_max), the plant's
+# (sitl.fast.airframe_vector's order, then omega_max), the loop periods in ticks and the step
+# (n_pos, n_att, dt), the disturbance (kind, 6 peaks, t0, rate, freq), the observers.
+PARAM_COLUMNS, N_PARAM = _columns(
+    ("REF", 4), ("GAINS", 12), ("TILT_MAX", 1), ("THR_MIN", 1), ("THR_MAX", 1), ("Z_FF", 1),
+    ("Z_TILT", 1), ("ERR_RATE_D", 1), ("SHAPING", 1), ("VEL_MAX", 1), ("ACC_MAX", 1),
+    ("SHAPE_K", 1), ("SHAPE_WF", 1), ("NOMINAL", 4), ("PLANT", 9), ("RATES", 3), ("DIST", 10),
+    ("COMP", 6 * N_COMP), ("MIX", 1), ("SMOOTH_TILT", 1), ("LEASH", 1),
+)  # fmt: skip
+REF, GAINS, NOMINAL, PLANT, RATES, DIST, COMP = (
+    PARAM_COLUMNS[n] for n in ("REF", "GAINS", "NOMINAL", "PLANT", "RATES", "DIST", "COMP")
+)
+TILT_MAX, THR_MIN, THR_MAX, Z_FF, Z_TILT = (
+    PARAM_COLUMNS[n] for n in ("TILT_MAX", "THR_MIN", "THR_MAX", "Z_FF", "Z_TILT")
+)
+ERR_RATE_D, SHAPING, VEL_MAX, ACC_MAX, SHAPE_K, SHAPE_WF = (
+    PARAM_COLUMNS[n] for n in ("ERR_RATE_D", "SHAPING", "VEL_MAX", "ACC_MAX", "SHAPE_K", "SHAPE_WF")
+)
+MIX, SMOOTH_TILT, LEASH = (PARAM_COLUMNS[n] for n in ("MIX", "SMOOTH_TILT", "LEASH"))
 N_FLAGS = 5  # BatchSimulation.record's flags per vehicle
 TOLERANCES = (POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE)  # m, m/s, rad
 
@@ -69,10 +99,8 @@ class Case:
     reference: Reference  # position reference (horizontal loop engaged)
 
 
-def pack(
-    case: Case, nominal: Airframe, duration: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(state row, parameter row, disturbance table) of one case."""
+def pack(case: Case, nominal: Airframe) -> tuple[np.ndarray, np.ndarray, Disturbance]:
+    """(state row, parameter row, disturbance) of one case."""
     p = case.params
     if p["SIM_MODEL"] != 0:
         raise ValueError("the batch stepper flies the nonlinear model only (SIM_MODEL 0)")
@@ -106,19 +134,16 @@ def pack(
     q = np.zeros(N_PARAM)
     q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
     q[GAINS : GAINS + 12] = [p[n] for n in GAIN_NAMES]
-    q[LIM : LIM + 11] = (
-        p["ATT_TILT_MAX"],
-        p["THR_MIN"],
-        p["THR_MAX"],
-        p["POS_Z_FF"],
-        p["POS_Z_TILT"],
-        p["ATT_D_MODE"] == 0,
-        p["POS_SHAPE"],
-        p["POS_VEL_MAX"],
-        p["POS_ACC_MAX"],
-        4.0,
-        8.0,
+    lim = Limits.from_params(p)
+    shape = ShaperLimits(lim.vel_max, lim.acc_max)
+    q[TILT_MAX], q[THR_MIN], q[THR_MAX] = lim.tilt_max, lim.thrust_min, lim.thrust_max
+    q[Z_FF], q[Z_TILT], q[ERR_RATE_D] = (
+        lim.hover_feedforward,
+        lim.tilt_compensation,
+        lim.error_rate_d,
     )
+    q[SHAPING], q[VEL_MAX], q[ACC_MAX] = lim.shaping, shape.vel_max, shape.acc_max
+    q[SHAPE_K], q[SHAPE_WF] = shape.k, shape.w_f
     q[NOMINAL : NOMINAL + 4] = (nominal.mass, nominal.k_f, nominal.k_tau, nominal.omega_max)
     q[PLANT : PLANT + 9] = (  # sitl.fast.airframe_vector's order, then omega_max
         plant.mass,
@@ -143,7 +168,6 @@ def pack(
     )
     pos_dt = (rate // p["POS_RATE_HZ"]) / rate
     att_dt = (rate // p["ATT_RATE_HZ"]) / rate
-    lim = Limits.from_params(p)
     observers = channels(lim.comp_xy, lim.comp_z, lim.comp_att, nominal, pos_dt, att_dt)
     for j, (_, f, b, dt) in enumerate(observers):
         if f > 0:
@@ -159,29 +183,42 @@ def pack(
                 a22,
                 *obs.bd,
             )
-    q[MIX] = p["MIX_PRIORITY"]
-    q[SMOOTH_TILT] = p["ATT_TILT_SMOOTH"]
-    q[LEASH] = Limits.from_params(p).leash
-    n_rows = math.floor(max(duration - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
-    table = dist.table(n_rows) if cfg.kind == "random" and active else np.zeros((1, 6))
-    return s, q, table
+    q[MIX] = lim.attitude_first
+    q[SMOOTH_TILT] = lim.smooth_tilt
+    q[LEASH] = lim.leash
+    return s, q, dist
 
 
 class BatchSimulation:
     """N vehicles. ``states`` is (N, 12); ``run`` advances them all."""
 
     def __init__(self, cases: Sequence[Case], duration: float, airframe: Airframe | None = None):
+        """``duration`` [s]: how far the random disturbances' table is drawn at first; a run
+        beyond it draws more (``_cover``), so it never runs out."""
         nominal = airframe or Airframe()
-        packed = [pack(c, nominal, duration) for c in cases]
+        packed = [pack(c, nominal) for c in cases]
         self.S = np.array([p[0] for p in packed])
         self.P = np.array([p[1] for p in packed])
         if len(set(self.P[:, RATES + 2])) > 1:
             raise ValueError("the vehicles of a batch share one clock: give them one SIM_RATE_HZ")
-        rows = max(p[2].shape[0] for p in packed)
-        self.D = np.zeros((len(cases), rows, 6))
-        for i, p in enumerate(packed):
-            self.D[i, : p[2].shape[0]] = p[2]
-        self.duration = duration
+        self._disturbances = [p[2] for p in packed]
+        self.D = np.zeros((len(cases), 1, 6))
+        self._cover(duration)
+
+    def _cover(self, t_end: float) -> None:
+        """Draw the random disturbances' samples up to simulated time ``t_end`` [s]."""
+        rows = 1
+        for d in self._disturbances:
+            cfg = d.config
+            if cfg.kind == "random" and any(d.peak):
+                rows = max(rows, math.floor(max(t_end - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2)
+        if rows <= self.D.shape[1]:
+            return
+        D = np.zeros((len(self._disturbances), rows, 6))
+        for i, d in enumerate(self._disturbances):
+            if d.config.kind == "random" and any(d.peak):
+                D[i] = d.table(rows)
+        self.D = D
 
     @property
     def states(self) -> np.ndarray:
@@ -200,6 +237,7 @@ class BatchSimulation:
         """Advance every vehicle by ``seconds``; with ``record_every`` > 0 return their states
         every that many ticks, shape (n_records, N, 12)."""
         n = round(seconds / self.P[0, RATES + 2])
+        self._cover(float(self.t.max()) + seconds)
         if record_every <= 0:
             self._advance(n)
             return None
@@ -214,7 +252,7 @@ class BatchSimulation:
         # The recording kernel with one record: a second kernel would double the compile time
         # (the tick is inlined into each), and the flags cost nothing measurable.
         out, flags = np.empty((2, self.S.shape[0])), np.empty((self.S.shape[0], N_FLAGS))
-        _advance_recording(self.S, self.P, self.D, 1, n, 0, out, flags, np.array(TOLERANCES))
+        _launch(self.S, self.P, self.D, 1, n, 0, out, flags, np.array(TOLERANCES))
 
     def record(
         self,
@@ -233,6 +271,7 @@ class BatchSimulation:
         from the reference, and the time of the last one at which it moved faster than the
         speed tolerance (-1 if never): when it came to rest, wherever that was."""
         n = round(seconds / self.P[0, RATES + 2])
+        self._cover(float(self.t.max()) + seconds)
         n_rec = n // every
         out = np.empty((n_rec + 1, self.S.shape[0]))
         flags = np.empty((self.S.shape[0], N_FLAGS))
@@ -240,9 +279,7 @@ class BatchSimulation:
         # sweep packs the next batch meanwhile) does not hold the others at the end.
         previous = numba.set_parallel_chunksize(8)
         try:
-            _advance_recording(
-                self.S, self.P, self.D, n_rec, every, column, out, flags, np.array(tolerances)
-            )
+            _launch(self.S, self.P, self.D, n_rec, every, column, out, flags, np.array(tolerances))
         finally:
             numba.set_parallel_chunksize(previous)
         return out, flags
@@ -260,8 +297,8 @@ def fly_steps(
     ``amplitude`` [m] on ``axis`` from hover, for ``duration`` [s], sampled every ``every``
     ticks as ``fly_step`` records. Returns ``metrics.step_metrics_batch``'s arrays, shape
     (len(params),), in the order given."""
-    from autopilot.experiment import hover_state
-    from autopilot.metrics import step_metrics_batch
+    from quad_sitl.autopilot.experiment import hover_state
+    from quad_sitl.autopilot.metrics import step_metrics_batch
 
     column = {"x": 0, "y": 1, "z": 2}[axis]
     hover = hover_state()
@@ -272,6 +309,32 @@ def fly_steps(
     Y, _ = batch.record(duration, every, column)
     t = np.arange(Y.shape[0]) * every * batch.P[0, RATES + 2]
     return step_metrics_batch(t, Y, amplitude, Y[0])
+
+
+class _Launcher:
+    """Runs the parallel kernel. Numba's ``workqueue`` threading layer, its fallback when
+    neither TBB nor OpenMP is installed, aborts the process (status 134) when two threads
+    launch parallel kernels at once, as a Dask worker with ``--nthreads K`` does. Under it,
+    and until the first launch has shown which layer numba chose (once per process),
+    launches take turns; under OpenMP or TBB they run side by side."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._threadsafe = False
+        self._known = False
+
+    def __call__(self, *args) -> None:
+        if self._threadsafe:
+            _advance_recording(*args)
+            return
+        with self._lock:
+            _advance_recording(*args)
+            if not self._known:
+                self._known = True
+                self._threadsafe = numba.threading_layer() != "workqueue"
+
+
+_launch = _Launcher()  # one per process, as numba's threading layer is
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
@@ -308,8 +371,10 @@ def _advance_recording(S, P, D, n_rec, every, col, out, flags, tol):
         flags[i, 4] = last_moving
 
 
-# The kernel is built from the model, the RK4 and the mixer in their own files.
-drop_stale([_advance_recording], [dynamics.__file__, fast.__file__, mixer.__file__, __file__])
+# The kernel is built from the model, the RK4 and the mixer in their own files, and compiles
+# in the gravity constant of sitl/airframe.py.
+SOURCES = (dynamics.__file__, airframe_module.__file__, fast.__file__, mixer.__file__, __file__)
+drop_stale([_advance_recording], SOURCES)
 
 
 @numba.njit(cache=True, inline="always")
@@ -357,11 +422,12 @@ def _position(s, p, t):
     cpsi, spsi = math.cos(x[5]), math.sin(x[5])
     a_x = G * (x[4] * cpsi + x[3] * spsi)  # position.hover_acceleration
     a_y = G * (x[4] * spsi - x[3] * cpsi)
-    L = LIM
-    if p[L + 6]:  # shaping
+    if p[SHAPING]:  # shaping
         if dt > 0.0:
             for j in (2, 0, 1):  # z first, as the reference does
-                _shaper_update(s, j, p[REF + j], dt, p[L + 7], p[L + 8], p[L + 9], p[L + 10])
+                _shaper_update(
+                    s, j, p[REF + j], dt, p[VEL_MAX], p[ACC_MAX], p[SHAPE_K], p[SHAPE_WF]
+                )
     else:
         for j in range(3):
             b = SHAPER + 5 * j
@@ -378,7 +444,7 @@ def _position(s, p, t):
         n = math.sqrt(a_l * a_l + b_l * b_l)  # position.leash_scale
         if n > leash:
             f = 1.0 - leash / n
-            w_f = p[L + 10]
+            w_f = p[SHAPE_WF]
             for b, e, de in ((bx, e_x, de_x), (by, e_y, de_y)):
                 s[b] += f * e
                 s[b + 1] += f * de
@@ -423,7 +489,7 @@ def _position(s, p, t):
     phi_r = a * spsi + b * cpsi
     thetad_r = da * cpsi - db * spsi - phi_r * x[11]
     phid_r = da * spsi + db * cpsi + theta_r * x[11]
-    m = p[L + 0]
+    m = p[TILT_MAX]
     if p[SMOOTH_TILT]:  # position.limit_tilt
         t_th, t_ph = math.tanh(theta_r / m), math.tanh(phi_r / m)
         theta_r, thetad_r = m * t_th, (1.0 - t_th * t_th) * thetad_r
@@ -435,9 +501,9 @@ def _position(s, p, t):
             phi_r, phid_r = math.copysign(m, phi_r), 0.0
     # position.collective_thrust
     u_z = -(g[4] * (x[2] - s[bz]) + g[5] * (x[8] - s[bz + 1])) - q_z
-    if p[L + 3]:
+    if p[Z_FF]:
         u_z += p[NOMINAL + 0] * G
-    if p[L + 4]:
+    if p[Z_TILT]:
         c = math.cos(x[3]) * math.cos(x[4])
         u_z /= max(c, 0.5)
     # One by one: a tuple assigned to a slice is built as an array first.
@@ -452,12 +518,11 @@ def _attitude(s, p, t):
     """cascade.Cascade.update_attitude: eq. (7) and the mixer; sets the rotor command."""
     x = s[X : X + 12]
     phi_r0, theta_r0, psi_r, phid_r, thetad_r, u_z = s[TARGET : TARGET + 6]
-    L = LIM
     dt = t - s[T_POS] if s[HAS_T_POS] else 0.0
-    m = max(p[L + 0], abs(phi_r0), abs(theta_r0))
+    m = max(p[TILT_MAX], abs(phi_r0), abs(theta_r0))
     phi_r = min(max(phi_r0 + phid_r * dt, -m), m)
     theta_r = min(max(theta_r0 + thetad_r * dt, -m), m)
-    if not p[L + 5]:
+    if not p[ERR_RATE_D]:
         phid_r = thetad_r = 0.0
     g = p[GAINS : GAINS + 12]
     u_phi = -(g[6] * (x[3] - phi_r) + g[7] * (x[9] - phid_r))
@@ -472,7 +537,7 @@ def _attitude(s, p, t):
         u_phi, u_theta, u_psi = u_phi - q_phi, u_theta - q_theta, u_psi - q_psi
     # mixer.mix on the nominal airframe
     w1, w2, w3, w4 = _mix(u_z, u_phi, u_theta, u_psi, p[NOMINAL + 1], p[NOMINAL + 2],
-                          p[NOMINAL + 3], p[L + 1], p[L + 2], p[MIX] != 0.0)  # fmt: skip
+                          p[NOMINAL + 3], p[THR_MIN], p[THR_MAX], p[MIX] != 0.0)  # fmt: skip
     k_f, k_tau = p[NOMINAL + 1], p[NOMINAL + 2]
     if comp:  # what the mixer delivered, as sitl.dynamics.rotor_inputs computes it
         s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4

@@ -9,19 +9,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from autopilot.attitude import attitude_pd
-from autopilot.compensator import DisturbanceObserver, channels, position_inputs
-from autopilot.gains import Gains, Limits
-from autopilot.mixer import mix
-from autopilot.position import (
+from quad_sitl.autopilot.attitude import attitude_pd
+from quad_sitl.autopilot.compensator import DisturbanceObserver, channels, position_inputs
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.mixer import mix
+from quad_sitl.autopilot.position import (
     collective_thrust,
     hover_acceleration,
     leash_scale,
     tilt_references,
 )
-from autopilot.shaping import AxisShaper, ShaperLimits
-from sitl.airframe import Airframe
-from sitl.dynamics import rotor_inputs
+from quad_sitl.autopilot.shaping import AxisShaper, ShaperLimits
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.dynamics import MODEL_TILT_MAX, rotor_inputs
 
 
 @dataclass
@@ -54,7 +54,7 @@ class AttitudeTarget:
     u_z: float = 0.0  # N
 
 
-ATTITUDE_REF_MAX = 1.5  # rad: the paper bounds |phi|, |theta| <= pi/2 to avoid the singularity
+ATTITUDE_REF_MAX = MODEL_TILT_MAX  # rad, the largest attitude step reference
 
 
 class Cascade:

@@ -47,7 +47,7 @@ and f = 15 the median seed gains 1.5-1.7x, nominal or heavy, and none does worse
 2/f, is what is left: at f = 20 it is a whole 0.1 s interval of the disturbance, and a faster
 estimate asks for tilt changes the rotors cannot make. ``authority.py`` bounds what any
 controller could do there, even one told each jump at once: on the heavy plant 6.88 mm RMS
-thrust first and 4.94 mm attitude first, where issue 6's 5x over the PD asks for 4.45-5.87 mm,
+thrust first and 4.94 mm attitude first, where the 5x target over the PD asks for 4.45-5.87 mm,
 so no controller reaches it there on a typical seed; nominal, 4.65 mm thrust first (5x asks
 for 4.84 on x, 4.47 on y) and 4.00 mm attitude first. The best simulated flight leaves
 8.9 mm. At 50 mg, f = 80 gives the median seed 5-6x on x and y.
@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import math
 
-from sitl.airframe import Airframe, G
+from quad_sitl.sitl.airframe import Airframe, G
 
 CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
 

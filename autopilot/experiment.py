@@ -6,11 +6,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from autopilot.metrics import StepMetrics, step_metrics
-from autopilot.params import ParameterSet
-from autopilot.simulation import Simulation, Trajectory
-from sitl.airframe import Airframe
+from quad_sitl.autopilot.metrics import StepMetrics, step_metrics
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.autopilot.simulation import Simulation, Trajectory
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.errors import InputError
 
 STEP_AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 POSITION_AXES = ("x", "y", "z")
@@ -63,11 +63,11 @@ def fly_step(
     horizontal position loop and hold altitude; a yaw step holds position.
     """
     if axis not in STEP_AXES:
-        raise ValueError(f"axis must be one of {', '.join(STEP_AXES)}, got {axis!r}")
+        raise InputError(f"axis must be one of {', '.join(STEP_AXES)}, got {axis!r}")
     if not math.isfinite(amplitude) or amplitude == 0:
-        raise ValueError(f"amplitude must be a non-zero finite number, got {amplitude!r}")
+        raise InputError(f"amplitude must be a non-zero finite number, got {amplitude!r}")
     if not math.isfinite(duration) or not 0 < duration <= 3600:
-        raise ValueError(f"duration must be in (0, 3600] s, got {duration!r}")
+        raise InputError(f"duration must be in (0, 3600] s, got {duration!r}")
     sim = Simulation(params, airframe, state=hover_state(), backend=backend)
     ref = sim.reference
     if axis in POSITION_AXES:

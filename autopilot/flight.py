@@ -22,15 +22,17 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from autopilot.params import ParameterSet
-from autopilot.simulation import Simulation
-from sitl.airframe import Airframe
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.autopilot.simulation import Simulation
+from quad_sitl.autopilot.snapshot import Snapshot
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.dynamics import MODEL_TILT_MAX
 
 GROUND_REFERENCE = -1.0  # m: below ground, so an armed vehicle on the ground idles at THR_MIN
 LANDED_DISARM_S = 1.0  # s on the ground in LAND before disarming
 FORCE_CODE = 21196  # MAVLink's arm/disarm force code in param2
 MODE_PERIOD_TICKS = 20  # mode logic every 20 physics ticks (50 Hz at 1 kHz)
-RUNAWAY_TILT = 1.5  # rad: beyond the paper's |phi|, |theta| < pi/2 the model is meaningless
+RUNAWAY_TILT = MODEL_TILT_MAX  # rad: a vehicle tilted further is a runaway
 RUNAWAY_RATE = 50.0  # rad/s on any axis
 
 
@@ -70,6 +72,7 @@ class FlightController:
         self.sim = Simulation(params, airframe, armed=False, backend=backend)
         self.params = self.sim.params
         self.events: deque[Event] = deque(maxlen=100)
+        self.boots = 1  # grows at every reboot: a new simulation, whose clock restarts at 0
         self._boot()
 
     def reboot(self) -> tuple[bool, str]:
@@ -77,6 +80,7 @@ class FlightController:
         if self.armed and not self.sim.plant.on_ground:
             return False, "Reboot: vehicle is flying"
         self.sim = Simulation(self.params, self.sim.nominal, armed=False, backend=self.sim.backend)
+        self.boots += 1
         self._boot()
         self._event("notice", "Rebooted: landed at home, parameters kept")
         return True, ""
@@ -97,6 +101,21 @@ class FlightController:
         return self.sim.t
 
     @property
+    def tick(self) -> int:
+        """Physics ticks since boot."""
+        return self.sim.tick
+
+    @property
+    def dt(self) -> float:
+        """The physics step, s (1/SIM_RATE_HZ as it was at boot)."""
+        return self.sim.plant.dt
+
+    @property
+    def plant_airframe(self) -> Airframe:
+        """The airframe the plant flies (the nominal one scaled by SIM_*_SCALE)."""
+        return self.sim.plant.airframe
+
+    @property
     def armed(self) -> bool:
         return self.sim.armed
 
@@ -113,6 +132,30 @@ class FlightController:
         if self._takeoff_alt is not None:
             return LandedState.TAKEOFF
         return LandedState.IN_AIR
+
+    def snapshot(self) -> Snapshot:
+        """The vehicle now, read-only, for the wire layer."""
+        sim = self.sim
+        plant, tg = sim.plant, sim.cascade.target
+        sx, sy, sz = sim.cascade.shapers
+        return Snapshot(
+            t=sim.t,
+            state=plant.state,
+            omega=plant.omega,
+            omega_max=plant.airframe.omega_max,
+            max_thrust=plant.airframe.max_thrust,
+            mode=self.mode,
+            armed=self.armed,
+            flying=self.flying,
+            landed_state=self.landed_state,
+            failsafe=self._failsafe,
+            target_phi=tg.phi_r,
+            target_theta=tg.theta_r,
+            target_psi=tg.psi_r,
+            target_thrust=tg.u_z,
+            position_target=(sx.r, sy.r, sz.r),
+            velocity_target=(sx.v, sy.v, sz.v),
+        )
 
     def _event(self, severity: str, text: str) -> None:
         self.events.append(Event(severity, text))
@@ -236,8 +279,10 @@ class FlightController:
             return False, f"attitude target ignored: mode is {self.mode.value}, not GUIDED"
         if not (self.armed and self.flying):
             return False, "attitude target ignored: take off first"
-        if not all(math.isfinite(v) for v in (phi, theta)) or max(abs(phi), abs(theta)) > 1.5:
-            return False, "attitude target ignored: roll and pitch must be within ±1.5 rad"
+        tilt = max(abs(phi), abs(theta))
+        if not all(math.isfinite(v) for v in (phi, theta)) or tilt > MODEL_TILT_MAX:
+            limit = f"±{MODEL_TILT_MAX:g} rad"
+            return False, f"attitude target ignored: roll and pitch must be within {limit}"
         ref = self.sim.reference
         ref.horizontal = False
         ref.phi, ref.theta = phi, theta
@@ -290,7 +335,7 @@ class FlightController:
     def _fault(self, reason: str) -> None:
         """Stop the motors and disarm; a non-finite state is put back on the ground at home."""
         if not all(math.isfinite(v) for v in self.state):
-            self.sim.plant.state = (0.0,) * 12
+            self.sim.reset_state((0.0,) * 12)
         self._disarm(f"Fault: {reason}; motors stopped, disarmed")
         self.events[-1].severity = "critical"
 

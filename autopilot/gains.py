@@ -4,25 +4,30 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from autopilot.params import ParameterSet
+from quad_sitl.autopilot.params import SPECS, ParameterSet
+
+
+def _d(name: str) -> float:
+    """The parameter table's default: the records restate no number of their own."""
+    return SPECS[name].default
 
 
 @dataclass(frozen=True)
 class Gains:
     """PD gains of eqs. (6) and (7); defaults are Table I. Field ``x_kp`` is POS_X_KP, etc."""
 
-    x_kp: float = 13.0  # rad/m, pitch reference per metre of x error
-    x_kd: float = 3.0  # rad·s/m
-    y_kp: float = 8.0  # rad/m, roll reference per metre of y error
-    y_kd: float = 2.5  # rad·s/m
-    z_kp: float = 13.0  # N/m, thrust per metre of height error
-    z_kd: float = 3.0  # N·s/m
-    roll_kp: float = 7.5  # N/rad, differential thrust per rad of roll error
-    roll_kd: float = 1.0  # N·s/rad
-    pitch_kp: float = 8.0  # N/rad
-    pitch_kd: float = 2.5  # N·s/rad
-    yaw_kp: float = 13.0  # N·m/rad, yaw torque per rad of yaw error
-    yaw_kd: float = 2.0  # N·m·s/rad
+    x_kp: float = _d("POS_X_KP")  # rad/m, pitch reference per metre of x error
+    x_kd: float = _d("POS_X_KD")  # rad·s/m
+    y_kp: float = _d("POS_Y_KP")  # rad/m, roll reference per metre of y error
+    y_kd: float = _d("POS_Y_KD")  # rad·s/m
+    z_kp: float = _d("POS_Z_KP")  # N/m, thrust per metre of height error
+    z_kd: float = _d("POS_Z_KD")  # N·s/m
+    roll_kp: float = _d("ATT_ROLL_KP")  # N/rad, differential thrust per rad of roll error
+    roll_kd: float = _d("ATT_ROLL_KD")  # N·s/rad
+    pitch_kp: float = _d("ATT_PITCH_KP")  # N/rad
+    pitch_kd: float = _d("ATT_PITCH_KD")  # N·s/rad
+    yaw_kp: float = _d("ATT_YAW_KP")  # N·m/rad, yaw torque per rad of yaw error
+    yaw_kd: float = _d("ATT_YAW_KD")  # N·m·s/rad
 
     @classmethod
     def from_params(cls, p: ParameterSet) -> Gains:
@@ -46,18 +51,22 @@ class Gains:
 class Limits:
     """What the paper leaves out and a real vehicle needs (README, "Beyond the paper")."""
 
-    tilt_max: float = 0.5236  # rad, limit on |phi_r| and |theta_r|
-    smooth_tilt: bool = True  # the limit is tilt_max·tanh(r/tilt_max); False: a clamp
-    thrust_min: float = 0.05  # fraction of maximum collective thrust
-    thrust_max: float = 0.95  # fraction of maximum collective thrust
-    attitude_first: bool = False  # mixer: move the collective to give roll and pitch room
-    hover_feedforward: bool = True  # add m·g to u_z
-    tilt_compensation: bool = True  # divide u_z by cos(phi)·cos(theta)
-    error_rate_d: bool = True  # attitude D term on d(i - r_i)/dt; False: measured rate only
-    shaping: bool = True  # shape position steps (autopilot/shaping.py)
-    vel_max: float = 2.0  # m/s, shaped reference speed
-    acc_max: float = 3.0  # m/s², shaped reference acceleration
-    leash: float = 6.0 * 0.5236  # rad, largest tilt demand of the position PD (0: no leash)
+    tilt_max: float = _d("ATT_TILT_MAX")  # rad, limit on |phi_r| and |theta_r|
+    # the limit is tilt_max·tanh(r/tilt_max); False: a clamp
+    smooth_tilt: bool = bool(_d("ATT_TILT_SMOOTH"))
+    thrust_min: float = _d("THR_MIN")  # fraction of maximum collective thrust
+    thrust_max: float = _d("THR_MAX")  # fraction of maximum collective thrust
+    # mixer: move the collective to give roll and pitch room
+    attitude_first: bool = bool(_d("MIX_PRIORITY"))
+    hover_feedforward: bool = bool(_d("POS_Z_FF"))  # add m·g to u_z
+    tilt_compensation: bool = bool(_d("POS_Z_TILT"))  # divide u_z by cos(phi)·cos(theta)
+    # attitude D term on d(i - r_i)/dt; False: on the measured rate only
+    error_rate_d: bool = _d("ATT_D_MODE") == 0
+    shaping: bool = bool(_d("POS_SHAPE"))  # shape position steps (autopilot/shaping.py)
+    vel_max: float = _d("POS_VEL_MAX")  # m/s, shaped reference speed
+    acc_max: float = _d("POS_ACC_MAX")  # m/s², shaped reference acceleration
+    # rad, the largest tilt demand of the position PD (position.leash_scale); 0: no leash
+    leash: float = _d("POS_LEASH") * _d("ATT_TILT_MAX")
     comp_xy: float = 0.0  # rad/s, observer bandwidth of x and y; 0 = off
     comp_z: float = 0.0  # rad/s, of z; 0 = off
     comp_att: float = 0.0  # rad/s, of roll, pitch and yaw; 0 = off

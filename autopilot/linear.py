@@ -1,6 +1,6 @@
 """Closed-loop poles of the linear cascade, per axis (hover model, eq. 3, small angles, yaw 0).
 
-Continuous time: the loop rates (100 Hz and 500 Hz by default) are far above the poles, so
+Continuous time: the loop rates (250 Hz and 500 Hz by default) are far above the poles, so
 sampling is neglected. x pairs with pitch and y with roll, as in eq. (6).
 
 x axis, states (x, x', theta, theta'), b = L/I_y:
@@ -16,9 +16,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from autopilot.gains import Gains, Limits
-from sitl.airframe import Airframe, G
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.sitl.airframe import Airframe, G
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from sitl.airframe import Airframe
+from quad_sitl.sitl.airframe import Airframe
 
 
 def mix(

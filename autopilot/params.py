@@ -12,15 +12,31 @@ from __future__ import annotations
 import math
 import os
 import re
+import struct
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from quad_sitl.sitl.errors import InputError
+
+INT_ENCODABLE = 2**24  # the largest range of integers a float32 carries exactly (C-cast)
+
+
+def as_float32(value: float) -> float:
+    """``value`` rounded to the nearest float32: what a REAL32 parameter can hold. Every
+    float parameter is stored this way, so the value a ground station was shown, written
+    back, is the same value and not a change."""
+    return struct.unpack("<f", struct.pack("<f", value))[0]
+
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: ``kind`` is ``float`` or ``int``; values must lie in [minimum, maximum]."""
+    """One parameter: ``kind`` is ``float`` or ``int``; values must lie in [minimum, maximum].
+
+    ``reboot``: the parameter takes effect when the vehicle reboots, not at once (ArduPilot's
+    reboot-required parameters); the loop rates are, because they set the clock.
+    """
 
     name: str
     default: float
@@ -29,20 +45,26 @@ class ParamSpec:
     maximum: float
     description: str
     kind: type = float
+    reboot: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind is int and max(abs(self.minimum), abs(self.maximum)) > INT_ENCODABLE:
+            raise ValueError(f"{self.name}: integer range beyond what PARAM_VALUE carries")
 
     def range_text(self) -> str:
-        fmt = "{:g}"
-        return f"[{fmt.format(self.minimum)}, {fmt.format(self.maximum)}]" + (
-            f" {self.unit}" if self.unit else ""
-        )
+        fmt = "{:d}" if self.kind is int else "{:g}"
+        lo, hi = (int(self.minimum), int(self.maximum)) if self.kind is int else (
+            self.minimum, self.maximum)  # fmt: skip
+        return f"[{fmt.format(lo)}, {fmt.format(hi)}]" + (f" {self.unit}" if self.unit else "")
 
 
-class ParameterError(ValueError):
+class ParameterError(InputError):
     """A refused parameter name or value; the message is meant for the user."""
 
 
-def _p(name, default, unit, lo, hi, description, kind=float) -> ParamSpec:
-    return ParamSpec(name, kind(default), unit, lo, hi, description, kind)
+def _p(name, default, unit, lo, hi, description, kind=float, reboot=False) -> ParamSpec:
+    value = default if kind is int else as_float32(default)
+    return ParamSpec(name, kind(value), unit, lo, hi, description, kind, reboot)
 
 
 # Table I of the paper, with the units the controllers give them (see autopilot/position.py
@@ -71,9 +93,10 @@ _GAINS = [
 
 _SETTINGS = [
     # Scheduling. Rates must divide the physics rate so every loop ticks on a physics step.
-    _p("SIM_RATE_HZ", 1000, "Hz", 100, 20000, "physics (RK4) step rate", int),
-    _p("ATT_RATE_HZ", 500, "Hz", 10, 20000, "attitude loop rate (eq. 7)", int),
-    _p("POS_RATE_HZ", 250, "Hz", 1, 20000, "position loop rate (eq. 6)", int),
+    # They set the clock, so they take effect at the next reboot.
+    _p("SIM_RATE_HZ", 1000, "Hz", 100, 20000, "physics (RK4) step rate", int, reboot=True),
+    _p("ATT_RATE_HZ", 500, "Hz", 10, 20000, "attitude loop rate (eq. 7)", int, reboot=True),
+    _p("POS_RATE_HZ", 250, "Hz", 1, 20000, "position loop rate (eq. 6)", int, reboot=True),
     # Additions a real vehicle needs (README, "Beyond the paper's equations").
     _p(
         "POS_Z_FF",
@@ -169,7 +192,7 @@ _SETTINGS = [
     _p("DIST_RATE_HZ", 10.0, "Hz", 0.01, 1000, "random disturbance sample rate"),
     _p("DIST_FREQ_HZ", 1.0, "Hz", 0.0, 1000, "sine disturbance frequency"),
     _p("DIST_T0", 0.0, "s", 0.0, 1e6, "disturbance start time (step time of the step kind)"),
-    _p("DIST_SEED", 0, "", 0, 2**31 - 1, "random disturbance seed", int),
+    _p("DIST_SEED", 0, "", 0, INT_ENCODABLE - 1, "random disturbance seed", int),
     _p(
         "DIST_AXES",
         7,
@@ -212,7 +235,14 @@ def coerce(name: str, value: object) -> float | int:
     value = float(value)
     if not math.isfinite(value):
         raise ParameterError(f"{s.name}: {value} is not finite; valid range {s.range_text()}")
-    if not s.minimum <= value <= s.maximum:
+    # A float parameter is held as a float32, so its bounds are compared as float32 too: a
+    # ground station that sends the bound back as a float32 is in range.
+    v, lo, hi = (
+        (value, s.minimum, s.maximum)
+        if s.kind is int
+        else map(as_float32, (value, s.minimum, s.maximum))
+    )
+    if not lo <= v <= hi:
         raise ParameterError(f"{s.name}: {value:g} is outside the valid range {s.range_text()}")
     if s.kind is int:
         if value != round(value):
@@ -220,7 +250,7 @@ def coerce(name: str, value: object) -> float | int:
                 f"{s.name}: {value:g} is not an integer; valid range {s.range_text()}"
             )
         return round(value)
-    return value
+    return as_float32(value)
 
 
 class ParameterSet:
@@ -330,9 +360,21 @@ def format_param_file(values: Mapping[str, float | int], header: str = "") -> st
     lines = [f"# {line}" for line in header.splitlines()] if header else []
     for name, value in values.items():
         s = SPECS[name]
-        text = str(int(value)) if s.kind is int else repr(float(value))
+        text = format_value(s, value)
         lines.append(f"{name:<16} {text:<12} # {s.range_text()}  {s.description}")
     return "\n".join(lines) + "\n"
+
+
+def format_value(s: ParamSpec, value: float | int) -> str:
+    """The shortest text that reads back as ``value``: a float parameter's float32 in as few
+    digits as it takes (0.5236, not 0.5235999822616577)."""
+    if s.kind is int:
+        return str(int(value))
+    for digits in range(1, 10):
+        text = f"{value:.{digits}g}"
+        if as_float32(float(text)) == value:
+            return repr(float(text))  # positional where repr is: 10.0, not 1e+01
+    return repr(float(value))
 
 
 def write_param_file(path: str | Path, values: Mapping[str, float | int], header: str = "") -> None:

@@ -25,21 +25,9 @@ What is added to the paper's law, each visible in ``Limits``:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
-from autopilot.gains import Gains, Limits
-from sitl.airframe import G
-
-
-@dataclass(frozen=True)
-class PositionOutput:
-    """References for the attitude loop and the collective thrust."""
-
-    phi_r: float  # rad
-    theta_r: float  # rad
-    phid_r: float  # rad/s, rate of phi_r
-    thetad_r: float  # rad/s, rate of theta_r
-    u_z: float  # N, collective thrust before the mixer's limits
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.sitl.airframe import G
 
 
 def tilt_references(

@@ -21,10 +21,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from autopilot.cascade import Cascade
-from autopilot.gains import Gains, Limits
-from autopilot.linear import cascade_poles
-from sitl.airframe import Airframe
+from quad_sitl.autopilot.cascade import Cascade
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.linear import cascade_poles
+from quad_sitl.sitl.airframe import Airframe
 
 POSITION_TOLERANCE = 0.1  # m: converged means within this of the reference...
 SPEED_TOLERANCE = 0.1  # m/s: ...and at most this fast

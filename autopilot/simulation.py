@@ -14,13 +14,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
-from autopilot.cascade import Cascade, Reference
-from autopilot.gains import Gains, Limits
-from autopilot.params import DISTURBANCE_KINDS, ParameterSet
-from sitl.airframe import Airframe
-from sitl.disturbance import Disturbance, DisturbanceConfig
-from sitl.plant import Plant
+from quad_sitl.autopilot.cascade import Cascade, Reference
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.params import DISTURBANCE_KINDS, ParameterSet
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.disturbance import Disturbance, DisturbanceConfig
+from quad_sitl.sitl.plant import Plant
 
 MODEL_NAMES = ("nonlinear", "linear")
 REF_NAMES = ("x", "y", "z", "x_s", "y_s", "z_s", "phi_r", "theta_r", "psi_r")
@@ -63,7 +62,14 @@ class Trajectory:
 
 
 class Simulation:
-    """One vehicle: ``step()`` advances one physics tick; ``run()`` flies and records."""
+    """One vehicle: ``step()`` advances one physics tick; ``run()`` flies and records.
+
+    The loop rates (SIM_RATE_HZ, ATT_RATE_HZ, POS_RATE_HZ) are read once, when the simulation
+    is built: they set the clock, and a clock that changed its step under a running vehicle
+    would leave its pacing and loop statistics on the old one. A vehicle takes new rates when
+    it reboots, as ArduPilot takes its reboot-required parameters. Every other parameter takes
+    effect at the next tick.
+    """
 
     def __init__(
         self,
@@ -75,58 +81,62 @@ class Simulation:
     ) -> None:
         self.params = params if params is not None else ParameterSet()
         self.nominal = airframe if airframe is not None else Airframe()
-        self.reference = Reference()
         self.armed = armed
         self.backend = backend
         self.tick = 0
-        self._t_base = 0.0
-        self._tick_base = 0
-        self.plant = Plant(
-            plant_airframe(self.params, self.nominal),
-            MODEL_NAMES[self.params["SIM_MODEL"]],
-            self.params["SIM_RATE_HZ"],
-            state,
-            backend,
-        )
-        self.cascade = Cascade(
-            Gains.from_params(self.params), Limits.from_params(self.params), self.nominal
-        )
+        p = self.params
+        self.rate_hz = p["SIM_RATE_HZ"]  # Hz, fixed for this simulation's life
+        self._n_pos = self.rate_hz // p["POS_RATE_HZ"]
+        self._n_att = self.rate_hz // p["ATT_RATE_HZ"]
+        self.plant = self._new_plant(state)
+        self.cascade = Cascade(Gains.from_params(p), Limits.from_params(p), self.nominal)
+        self.cascade.pos_dt = self._n_pos / self.rate_hz
+        self.cascade.att_dt = self._n_att / self.rate_hz
         self._omega = STOPPED
         x0 = self.plant.state
         self.reference = Reference(x=x0[0], y=x0[1], z=x0[2], psi=x0[5])
         self.cascade.start_from(x0)
+        self._disturbance_key = None
         self._configure()
 
     @property
     def t(self) -> float:
         """Simulated time, s."""
-        return self._t_base + (self.tick - self._tick_base) * self.plant.dt
+        return self.tick * self.plant.dt
 
     @property
     def state(self) -> tuple[float, ...]:
         return self.plant.state
 
+    def reset_state(self, state: Sequence[float]) -> None:
+        """Put the plant in ``state`` (12, ``sitl.dynamics.STATE_NAMES``), at rest on its
+        rotors; the controller's references are the caller's to set (a fault puts the
+        vehicle back on the ground)."""
+        self.plant = self._new_plant(state)
+        self._omega = STOPPED
+
+    def _new_plant(self, state: Sequence[float] | None) -> Plant:
+        p = self.params
+        return Plant(
+            plant_airframe(p, self.nominal), MODEL_NAMES[p["SIM_MODEL"]], self.rate_hz, state,
+            self.backend,
+        )  # fmt: skip
+
     def _configure(self) -> None:
+        """Pick up the parameters changed since the last tick (all but the rates)."""
         p = self.params
         self._version = p.version
-        rate = p["SIM_RATE_HZ"]
-        if rate != round(1.0 / self.plant.dt):
-            # Re-base the clock so time stays continuous across a change of step.
-            self._t_base, self._tick_base = self.t, self.tick
-        self.plant = Plant(
-            plant_airframe(p, self.nominal),
-            MODEL_NAMES[p["SIM_MODEL"]],
-            rate,
-            self.plant.state,
-            self.backend,
-        )
+        airframe = plant_airframe(p, self.nominal)
+        model = MODEL_NAMES[p["SIM_MODEL"]]
+        if airframe != self.plant.airframe or model != self.plant.model:
+            self.plant = Plant(airframe, model, self.rate_hz, self.plant.state, self.backend)
         self.cascade.gains = Gains.from_params(p)
         self.cascade.limits = Limits.from_params(p)
-        self._n_pos = rate // p["POS_RATE_HZ"]
-        self._n_att = rate // p["ATT_RATE_HZ"]
-        self.cascade.pos_dt = self._n_pos / rate
-        self.cascade.att_dt = self._n_att / rate
-        self.disturbance = Disturbance(disturbance_config(p), self.plant.airframe)
+        # Rebuilt only when it changes: a random disturbance's table is its state.
+        key = (disturbance_config(p), self.plant.airframe)
+        if key != self._disturbance_key:
+            self._disturbance_key = key
+            self.disturbance = Disturbance(*key)
 
     def step(self) -> tuple[float, ...]:
         """One physics tick; parameter changes made since the last tick take effect here."""
@@ -134,7 +144,7 @@ class Simulation:
             self._configure()
         t = self.t
         x = self.plant.state
-        k = self.tick - self._tick_base
+        k = self.tick
         if self.armed:
             if k % self._n_pos == 0:
                 self.cascade.update_position(t, x, self.reference)

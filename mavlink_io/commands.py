@@ -2,7 +2,9 @@
 
 A repeat (confirmation > 0) of a command already answered in the last few seconds, with the
 same parameters, gets the same result again without being run twice: clients retry after
-0.5 s, so a slow ack must not turn "arm" into "arm, then refuse because already armed".
+0.5 s, so a slow ack must not turn "arm" into "arm, then refuse because already armed". The
+window is on the wall clock, the one clients retry by: at --speedup 100 their 0.5 s is 50 s
+of the vehicle's.
 NaN is accepted where MAVLink gives it a meaning ("keep the current value": yaw in LAND and
 DO_REPOSITION, lat/lon in LAND); elsewhere a non-finite parameter is DENIED.
 """
@@ -12,10 +14,9 @@ from __future__ import annotations
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from autopilot.flight import FORCE_CODE, Mode
-from mavlink_io import frames, identity
-from mavlink_io.telemetry import DEFAULT_RATES_HZ
+from quad_sitl.autopilot.flight import FORCE_CODE, Mode
+from quad_sitl.mavlink_io import frames, identity
+from quad_sitl.mavlink_io.telemetry import DEFAULT_RATES_HZ
 
 M = mavlink
 ACCEPTED = M.MAV_RESULT_ACCEPTED
@@ -23,7 +24,7 @@ TEMP_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
 DENIED = M.MAV_RESULT_DENIED
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
 FAILED = M.MAV_RESULT_FAILED
-REPEAT_WINDOW_S = 5.0
+REPEAT_WINDOW_S = 5.0  # wall s
 GLOBAL_FRAMES_AMSL = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT}
 GLOBAL_FRAMES_RELATIVE = {M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 
@@ -60,7 +61,7 @@ def on_set_mode(vehicle, link, msg) -> None:
 
 
 def _run(vehicle, link, msg, cmd: Command) -> None:
-    now = vehicle.fc.t
+    now = vehicle.wall_clock()
     cached = vehicle.command_cache.get(cmd.key)
     if (
         cached is not None

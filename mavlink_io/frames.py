@@ -18,11 +18,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from quad_sitl.autopilot.attitude import wrap_pi
+from quad_sitl.sitl.errors import InputError
+
 EARTH_RADIUS = 6378137.0  # m, WGS-84 equatorial
-
-
-def wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def ned_from_nwu(x: float, y: float, z: float) -> tuple[float, float, float]:
@@ -39,6 +38,21 @@ def euler_ned_from_paper(phi: float, theta: float, psi: float) -> tuple[float, f
 
 def euler_paper_from_ned(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
     return roll, -pitch, wrap_pi(-yaw)
+
+
+def body_rates_frd(x: Sequence[float]) -> tuple[float, float, float]:
+    """(p, q, r) [rad/s] of the FRD body from the paper's state ``x`` (12), whose rates are
+    Z-Y-X Euler-angle rates. Through the kinematic matrix in the paper's FLU body:
+    p = phi' - psi'·sin(theta), q = theta'·cos(phi) + psi'·sin(phi)·cos(theta),
+    r = -theta'·sin(phi) + psi'·cos(phi)·cos(theta); then FRD flips q and r, as it flips
+    pitch and yaw."""
+    phi, theta = x[3], x[4]
+    dphi, dtheta, dpsi = x[9], x[10], x[11]
+    sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    p = dphi - dpsi * st
+    q = dtheta * cp + dpsi * sp * ct
+    r = -dtheta * sp + dpsi * cp * ct
+    return p, -q, -r
 
 
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
@@ -90,11 +104,11 @@ def parse_home(text: str) -> Home:
     """``LAT,LON,ALT`` in degrees and metres."""
     parts = text.split(",")
     if len(parts) != 3:
-        raise ValueError(f"--home expects LAT,LON,ALT, got {text!r}")
+        raise InputError(f"--home expects LAT,LON,ALT, got {text!r}")
     try:
         lat, lon, alt = (float(p) for p in parts)
     except ValueError:
-        raise ValueError(f"--home expects numbers LAT,LON,ALT, got {text!r}") from None
+        raise InputError(f"--home expects numbers LAT,LON,ALT, got {text!r}") from None
     if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)):
-        raise ValueError(f"--home {text!r}: latitude or longitude out of range")
+        raise InputError(f"--home {text!r}: latitude or longitude out of range")
     return Home(lat, lon, alt)

@@ -7,9 +7,10 @@ one identity is understood the same way by all three.
 
 from __future__ import annotations
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from importlib import metadata
 
-from autopilot.flight import Mode
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from quad_sitl.autopilot.flight import Mode
 
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1: QGroundControl makes vehicles only for this id
 AUTOPILOT = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -47,7 +48,17 @@ CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
 )
-FIRMWARE_VERSION = (0, 1, 0)
+
+
+def package_version() -> str:
+    """quad-sitl's version, from its installed metadata: pyproject.toml is the one source."""
+    try:
+        return metadata.version("quad-sitl")
+    except metadata.PackageNotFoundError:  # run from a tree that was never installed
+        return "0.0.0"
+
+
+FIRMWARE_VERSION = tuple(int(p) for p in package_version().split(".")[:3])
 FIRMWARE_TYPE_OFFICIAL = 255
 
 

@@ -15,9 +15,13 @@ import time
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from quad_sitl.sitl.errors import InputError
 
 MAX_DATAGRAMS_PER_POLL = 200  # bounds the receive work of one loop iteration
-PEER_TIMEOUT_S = 5.0  # wall seconds without traffic before a peer no longer counts
+PEER_TIMEOUT_S = 5.0  # wall seconds without traffic before a peer no longer counts as live
+# Wall seconds without traffic before a peer stops getting telemetry and loses its slot:
+# ground stations heartbeat at 1 Hz, so 30 s of silence is a client that went away.
+FORGET_S = 30.0
 MAX_PEERS = 32
 
 
@@ -43,19 +47,19 @@ def parse_endpoint(text: str, kind: str, allow_remote: bool = False) -> Endpoint
     body = text[4:] if text.startswith("udp:") else text
     host, sep, port_text = body.rpartition(":")
     if not sep or not host:
-        raise ValueError(f"expected udp:HOST:PORT, got {text!r}")
+        raise InputError(f"expected udp:HOST:PORT, got {text!r}")
     try:
         port = int(port_text)
     except ValueError:
-        raise ValueError(f"{text!r}: port {port_text!r} is not a number") from None
+        raise InputError(f"{text!r}: port {port_text!r} is not a number") from None
     if not 0 < port < 65536:
-        raise ValueError(f"{text!r}: port must be in 1..65535")
+        raise InputError(f"{text!r}: port must be in 1..65535")
     try:
         addr = ipaddress.ip_address(socket.gethostbyname(host))
     except (OSError, ValueError):
-        raise ValueError(f"{text!r}: cannot resolve host {host!r}") from None
+        raise InputError(f"{text!r}: cannot resolve host {host!r}") from None
     if not addr.is_loopback and not allow_remote:
-        raise ValueError(f"{text!r} is not a loopback address; pass --allow-remote to open it")
+        raise InputError(f"{text!r} is not a loopback address; pass --allow-remote to open it")
     return Endpoint(kind, str(addr), port)
 
 
@@ -96,11 +100,18 @@ class UdpLink:
         self.sent = 0
         self.received = 0
         self.send_errors = 0
+        self.last_send_error = ""
+        self._next_sweep = 0.0  # monotonic s: when stale peers are next looked for
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    def addresses(self) -> list[tuple[str, int]]:
+    def addresses(self, now: float | None = None) -> list[tuple[str, int]]:
+        """Where telemetry goes: the fixed target (an out link), and every peer heard from
+        in the last FORGET_S wall seconds. A client that went away stops getting the
+        stream, and its slot is freed."""
+        now = time.monotonic() if now is None else now
+        self._forget_stale(now)
         out = list(self.peers)
         if self.target is not None and self.target not in self.peers:
             out.append(self.target)
@@ -111,10 +122,11 @@ class UdpLink:
             try:
                 self.sock.sendto(data, addr)
                 self.sent += 1
-            except OSError as exc:  # nobody listening yet, or a full buffer: UDP drops
-                if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS):
-                    raise
+            except OSError as exc:
+                # Nobody listening yet, a full buffer, a route gone: UDP drops, and the vehicle
+                # keeps flying. Counted, and the last reason kept for the status line.
                 self.send_errors += 1
+                self.last_send_error = errno.errorcode.get(exc.errno, str(exc))
 
     def receive(self) -> list[tuple[tuple[str, int], object]]:
         """Every message waiting (at most MAX_DATAGRAMS_PER_POLL datagrams), with its sender."""
@@ -129,7 +141,7 @@ class UdpLink:
             peer = self.peers.get(addr)
             if peer is None:
                 if len(self.peers) >= MAX_PEERS:
-                    self._forget_stale()
+                    self._forget_stale(time.monotonic(), force=True)
                     if len(self.peers) >= MAX_PEERS:
                         continue
                 parser = mavlink.MAVLink(None)
@@ -151,9 +163,14 @@ class UdpLink:
         now = time.monotonic() if now is None else now
         return sum(1 for p in self.peers.values() if now - p.last_seen < PEER_TIMEOUT_S)
 
-    def _forget_stale(self) -> None:
-        now = time.monotonic()
-        for addr in [a for a, p in self.peers.items() if now - p.last_seen > PEER_TIMEOUT_S]:
+    def _forget_stale(self, now: float, force: bool = False) -> None:
+        """Drop peers silent for FORGET_S, or for PEER_TIMEOUT_S when ``force``d by a full
+        table (looked for at most once a second otherwise)."""
+        if not force and now < self._next_sweep:
+            return
+        self._next_sweep = now + 1.0
+        limit = PEER_TIMEOUT_S if force else FORGET_S
+        for addr in [a for a, p in self.peers.items() if now - p.last_seen > limit]:
             del self.peers[addr]
 
     def close(self) -> None:

@@ -17,8 +17,7 @@ import shutil
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from autopilot.params import (
+from quad_sitl.autopilot.params import (
     PARAMS,
     SPECS,
     ParameterError,
@@ -115,6 +114,7 @@ class ParamServer:
             return None, f"PARAM_SET refused: unknown parameter {name!r}"
         value = float(msg.param_value)
         old = self.params[name]
+        version = self.params.version
         try:
             if not math.isfinite(value):
                 raise ParameterError(
@@ -124,7 +124,7 @@ class ParamServer:
         except ParameterError as exc:
             self.refused += 1
             return self.value_message(mav, name), f"PARAM_SET refused: {exc}"
-        if self.store is not None:
+        if self.store is not None and self.params.version != version:  # a change: save it
             try:
                 self.store.save(self.params.changed())
             except OSError as exc:  # not saved, so not acknowledged: put the old value back

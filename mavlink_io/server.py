@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from mavlink_io.vehicle import MavlinkVehicle
+from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
 MAX_CATCH_UP_TICKS = 50  # ticks run back to back before input is polled again
 
@@ -104,26 +104,30 @@ class Server:
     ) -> None:
         """Run until ``duration`` simulated seconds have passed or ``running`` is cleared."""
         vehicle = self.vehicle
-        sim = vehicle.fc.sim
-        period = sim.plant.dt / self.speedup  # 0 at speedup inf
+        fc = vehicle.fc
+        boots, dt = fc.boots, fc.dt
+        period = dt / self.speedup  # 0 at speedup inf
         paced = math.isfinite(self.speedup)
         wall0 = time.monotonic()
-        tick0 = sim.tick
-        n_end = None if duration is None else round(duration / sim.plant.dt)
+        tick0 = fc.tick
+        n_end = None if duration is None else round(duration / dt)
         stats = self.stats
-        stats.reset(vehicle.fc.t)
+        stats.reset(fc.t)
         next_report = wall0 + 1.0
         last_start = None
-        while self.running and (n_end is None or sim.tick - tick0 < n_end):
-            if vehicle.fc.sim is not sim:  # rebooted: a new simulation, a new time base
-                done = sim.tick - tick0
-                stats.sim0 -= sim.t  # the window keeps counting simulated time across it
-                sim = vehicle.fc.sim
-                tick0 = sim.tick - done
-                wall0 = time.monotonic() - done * period
+        last_t = fc.t
+        while self.running and (n_end is None or fc.tick - tick0 < n_end):
+            if fc.boots != boots:  # rebooted: the clock restarts at 0, maybe with a new step
+                done_s = (round(last_t / dt) - tick0) * dt  # simulated s run before it
+                stats.sim0 -= last_t  # the window keeps counting simulated time across it
+                boots, dt = fc.boots, fc.dt
+                period = dt / self.speedup
+                tick0 = fc.tick - round(done_s / dt)
+                wall0 = time.monotonic() - done_s / self.speedup
+                n_end = None if duration is None else round(duration / dt)
                 last_start = None
             if paced:
-                deadline = wall0 + (sim.tick - tick0) * period
+                deadline = wall0 + (fc.tick - tick0) * period
                 now = time.monotonic()
                 if now < deadline:
                     self.poll(deadline - now)
@@ -131,7 +135,9 @@ class Server:
             self.poll(0)
             busy0 = time.monotonic()
             for _ in range(MAX_CATCH_UP_TICKS):
-                k = sim.tick - tick0
+                if fc.boots != boots:  # a reboot during the poll: re-base first
+                    break
+                k = fc.tick - tick0
                 if n_end is not None and k >= n_end:
                     break
                 start = time.monotonic()
@@ -146,11 +152,12 @@ class Server:
                 if last_start is not None:
                     stats.periods.append(start - last_start)
                 last_start = start
-                actions = self.scheduled.pop(sim.tick, None)
+                actions = self.scheduled.pop(fc.tick, None)
                 if actions:
                     for action in actions:
                         action(vehicle)
                 vehicle.tick()
+                last_t = fc.t
             now = time.monotonic()
             stats.busy_s += now - busy0
             if now >= next_report:
@@ -158,9 +165,7 @@ class Server:
                 summary = stats.summary(vehicle.fc.t)
                 # simulated minus wall time since start, ms: never more than a tick ahead
                 summary["clock_err_ms"] = (
-                    1e3 * ((sim.tick - tick0) * sim.plant.dt - (now - wall0) * self.speedup)
-                    if paced
-                    else 0.0
+                    1e3 * ((fc.tick - tick0) * dt - (now - wall0) * self.speedup) if paced else 0.0
                 )
                 vehicle.telemetry.load_percent = summary["load_pct"]
                 vehicle.loop_report(summary)

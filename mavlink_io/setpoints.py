@@ -12,8 +12,7 @@ from __future__ import annotations
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from mavlink_io import frames
+from quad_sitl.mavlink_io import frames
 
 M = mavlink
 POS_IGNORE = 0b111

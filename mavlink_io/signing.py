@@ -25,6 +25,8 @@ import os
 import time
 from pathlib import Path
 
+from quad_sitl.sitl.errors import InputError
+
 EPOCH_2015 = 1420070400  # s, Unix time of 2015-01-01
 MINUTE = 60 * 100_000  # in 10 µs units
 UNSIGNED_OK = {"HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "REQUEST_DATA_STREAM",
@@ -42,13 +44,13 @@ def read_key_file(path: str | Path) -> bytes:
     try:
         passphrase = path.read_text().strip()
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"signing key file {path} cannot be read: {exc}") from None
+        raise InputError(f"signing key file {path} cannot be read: {exc}") from None
     if not passphrase:
-        raise ValueError(f"signing key file {path} is empty")
+        raise InputError(f"signing key file {path} is empty")
     try:
         return key_from_passphrase(passphrase)
     except UnicodeEncodeError:
-        raise ValueError(f"signing key file {path}: the passphrase must be ASCII") from None
+        raise InputError(f"signing key file {path}: the passphrase must be ASCII") from None
 
 
 def now_10us() -> int:

@@ -12,10 +12,9 @@ import time
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from autopilot.flight import FlightController, LandedState
-from mavlink_io import frames, identity
-from mavlink_io.frames import Home
+from quad_sitl.autopilot.flight import FlightController, LandedState
+from quad_sitl.mavlink_io import frames, identity
+from quad_sitl.mavlink_io.frames import Home
 
 M = mavlink
 SENSORS = (
@@ -126,24 +125,24 @@ class Telemetry:
         return frames.euler_ned_from_paper(x[3], x[4], x[5])
 
     def rates(self) -> tuple[float, float, float]:
-        # The model's rates are Euler rates (eq. 1); FRD flips pitch and yaw like the angles.
-        x = self.fc.state
-        return x[9], -x[10], -x[11]
+        """Body rates (p, q, r) of the FRD body, rad/s, as ATTITUDE's rollspeed, pitchspeed
+        and yawspeed mean them: the model's state holds Euler-angle rates (eq. 1)."""
+        return frames.body_rates_frd(self.fc.state)
 
     # --- builders -------------------------------------------------------------------------
 
     def heartbeat(self):
-        fc = self.fc
+        v = self.fc.snapshot()
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
         base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if fc.armed:
+        if v.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        status = M.MAV_STATE_ACTIVE if fc.armed else M.MAV_STATE_STANDBY
+        status = M.MAV_STATE_ACTIVE if v.armed else M.MAV_STATE_STANDBY
         return self.mav.heartbeat_encode(
             identity.VEHICLE_TYPE,
             identity.AUTOPILOT,
             base,
-            identity.COPTER_MODE_NUMBERS[fc.mode],
+            identity.COPTER_MODE_NUMBERS[v.mode],
             status,
         )
 
@@ -211,8 +210,8 @@ class Telemetry:
 
     def servo_output_raw(self):
         # Rotor speed as PWM, 1000 us stopped to 2000 us at omega_max, rotors 1-4 in order.
-        w_max = self.fc.sim.plant.airframe.omega_max
-        pwm = [round(1000 + 1000 * w / w_max) for w in self.fc.sim.plant.omega]
+        v = self.fc.snapshot()
+        pwm = [round(1000 + 1000 * w / v.omega_max) for w in v.omega]
         return self.mav.servo_output_raw_encode(
             int(self.fc.t * 1e6) & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0
         )
@@ -221,28 +220,28 @@ class Telemetry:
         n, e, d, vn, ve, vd = self.ned()
         _, _, alt = self.home.geodetic(n, e, d)
         heading = round(math.degrees(self.euler()[2])) % 360
-        plant = self.fc.sim.plant
-        thrust = plant.airframe.k_f * sum(w * w for w in plant.omega)
-        throttle = min(100, max(0, round(100 * thrust / plant.airframe.max_thrust)))
+        v = self.fc.snapshot()
+        # thrust is k_f·w² per rotor, so its fraction of the maximum is that of sum(w²)
+        fraction = sum(w * w for w in v.omega) / (4.0 * v.omega_max**2)
+        throttle = min(100, max(0, round(100 * fraction)))
         speed = math.hypot(vn, ve)
         return self.mav.vfr_hud_encode(speed, speed, heading, throttle, alt, -vd)
 
     def attitude_target(self):
-        tg = self.fc.sim.cascade.target
-        r, p, y = frames.euler_ned_from_paper(tg.phi_r, tg.theta_r, tg.psi_r)
+        v = self.fc.snapshot()
+        r, p, y = frames.euler_ned_from_paper(v.target_phi, v.target_theta, v.target_psi)
         q = frames.quaternion_from_euler(r, p, y)
-        af = self.fc.sim.plant.airframe
-        thrust = min(max(tg.u_z / af.max_thrust, 0.0), 1.0)
+        thrust = min(max(v.target_thrust / v.max_thrust, 0.0), 1.0)
         return self.mav.attitude_target_encode(
             self.time_boot_ms, 0b00000111, q, 0.0, 0.0, 0.0, thrust
         )
 
     def position_target_local_ned(self):
         """The shaped reference the position loop tracks, and the commanded yaw."""
-        sx, sy, sz = self.fc.sim.cascade.shapers
-        n, e, d = frames.ned_from_nwu(sx.r, sy.r, sz.r)
-        vn, ve, vd = frames.ned_from_nwu(sx.v, sy.v, sz.v)
-        yaw = frames.wrap_pi(-self.fc.sim.reference.psi)
+        v = self.fc.snapshot()
+        n, e, d = frames.ned_from_nwu(*v.position_target)
+        vn, ve, vd = frames.ned_from_nwu(*v.velocity_target)
+        yaw = frames.wrap_pi(-v.target_psi)
         mask = 0b110111000000  # accelerations, force and yaw rate not set
         return self.mav.position_target_local_ned_encode(
             self.time_boot_ms,

@@ -9,7 +9,6 @@ every message received. Everything the vehicle says goes out through ``send`` (o
 
 from __future__ import annotations
 
-import contextlib
 import math
 import struct
 import time
@@ -17,14 +16,14 @@ from collections.abc import Callable
 from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from autopilot.flight import FlightController
-from mavlink_io import commands, identity, mission, setpoints
-from mavlink_io.frames import Home
-from mavlink_io.params_proto import ParamServer, ParamStore
-from mavlink_io.signing import Signing
-from mavlink_io.telemetry import DEFAULT_RATES_HZ, MAX_RATE_HZ, STREAM_GROUPS, Telemetry
-from mavlink_io.wall_cap import WallCap
+from quad_sitl.autopilot.flight import FlightController
+from quad_sitl.autopilot.params import SPECS
+from quad_sitl.mavlink_io import commands, identity, mission, setpoints
+from quad_sitl.mavlink_io.frames import Home
+from quad_sitl.mavlink_io.params_proto import ParamServer, ParamStore, decode_id
+from quad_sitl.mavlink_io.signing import Signing
+from quad_sitl.mavlink_io.telemetry import DEFAULT_RATES_HZ, MAX_RATE_HZ, STREAM_GROUPS, Telemetry
+from quad_sitl.mavlink_io.wall_cap import WallCap
 
 M = mavlink
 SEVERITY = {
@@ -34,7 +33,6 @@ SEVERITY = {
     "notice": M.MAV_SEVERITY_NOTICE,
     "info": M.MAV_SEVERITY_INFO,
 }
-FTP_OPEN_REQUESTS = {3, 4, 5, 6, 9, 11, 12, 13, 15}  # list, open, read, create, burst, ...
 FTP_ACK, FTP_NAK = 128, 129
 FTP_ERR_FILE_NOT_FOUND = 10
 LOOP_VALUES = (
@@ -48,7 +46,7 @@ LOOP_VALUES = (
 )
 GCS_CHECK_TICKS = 100  # failsafe check period, physics ticks
 STATUSTEXT_MAX = 200  # bytes; longer texts are cut
-STATUSTEXT_REPEAT_S = 1.0  # the same refusal text at most once a second (20 Hz setpoints)
+STATUSTEXT_REPEAT_S = 1.0  # wall s: the same refusal text at most once (20 Hz setpoints)
 
 
 class MavlinkVehicle:
@@ -84,6 +82,7 @@ class MavlinkVehicle:
             "ignored_target": 0,
             "bad_frames": 0,
             "telemetry_errors": 0,
+            "log_errors": 0,
         }
         self.gcs_seen = False
         self._gcs_last: tuple[float, float] | None = None  # (sim, wall) of the last GCS beat
@@ -108,16 +107,41 @@ class MavlinkVehicle:
     def send(self, link, msg) -> None:
         data = msg.pack(link.mav)
         link.send(data)
+        self._record(data)
+
+    def flush_log(self) -> None:
+        """Push the log to disk (once a wall second); a failure is treated as ``_record``'s."""
+        if self.recorder is None or not hasattr(self.recorder, "flush"):
+            return
+        try:
+            self.recorder.flush()
+        except (OSError, ValueError) as exc:
+            self._log_failed(exc)
+
+    def _log_failed(self, exc: Exception) -> None:
+        self.counters["log_errors"] += 1
         if self.recorder is not None:
+            self.recorder = None  # stop trying; what was written stays readable
+            self.statustext(f"Log not written: {exc}"[:60], "error")
+
+    def _record(self, data: bytes) -> None:
+        """Log a packed message. A log that cannot be written (a full disk) must not stop the
+        vehicle: the failure is counted, shown in the status line, and said once."""
+        if self.recorder is None:
+            return
+        try:
             self.recorder(data)
+        except (OSError, ValueError) as exc:  # ValueError: a closed file
+            self._log_failed(exc)
 
     def broadcast(self, msg) -> None:
         for link in self.links:
             self.send(link, msg)
 
     def statustext(self, text: str, severity: str = "info", link=None) -> None:
-        """Say ``text`` to the pilot; an identical text within a second is not repeated."""
-        now = self.fc.t
+        """Say ``text`` to the pilot; an identical text within a wall second is not repeated
+        (the pilot reads on the wall clock, whatever the speedup)."""
+        now = self.wall_clock()
         last = self._last_text.get(text)
         if last is not None and now - last < STATUSTEXT_REPEAT_S:
             return
@@ -143,7 +167,7 @@ class MavlinkVehicle:
 
     def tick(self) -> None:
         self.fc.step()
-        if self.fc.sim.tick % GCS_CHECK_TICKS == 0:
+        if self.fc.tick % GCS_CHECK_TICKS == 0:
             self._check_gcs()
             if self.signing is not None:
                 self.signing.tick(self.links)
@@ -221,9 +245,7 @@ class MavlinkVehicle:
     # --- receiving ------------------------------------------------------------------------
 
     def handle(self, link, addr, msg) -> None:
-        if self.recorder is not None:
-            with contextlib.suppress(Exception):
-                self.recorder(msg.get_msgbuf())
+        self._record(msg.get_msgbuf())
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             self.counters["bad_frames"] += 1
@@ -281,18 +303,20 @@ class MavlinkVehicle:
         if refusal:
             self.statustext(refusal, "warning")
         elif self.fc.params.version != before:
+            name = decode_id(msg.param_id).upper()
+            if SPECS[name].reboot:
+                self.statustext(f"{name} set: takes effect after reboot", "warning")
             for text in self.loop_warnings():
                 self.statustext(f"Warning: {text}", "warning")
 
     def loop_warnings(self) -> list[str]:
         """Axes of the linear cascade that the current parameters make unstable or badly
         damped (``autopilot.linear.warnings_for``)."""
-        from autopilot.gains import Gains, Limits
-        from autopilot.linear import warnings_for
+        from quad_sitl.autopilot.gains import Gains, Limits
+        from quad_sitl.autopilot.linear import warnings_for
 
         p = self.fc.params
-        return warnings_for(Gains.from_params(p), Limits.from_params(p),
-                            self.fc.sim.plant.airframe)  # fmt: skip
+        return warnings_for(Gains.from_params(p), Limits.from_params(p), self.fc.plant_airframe)
 
     def _on_request_data_stream(self, link, msg) -> None:
         ids = STREAM_GROUPS.get(msg.req_stream_id)

@@ -3,10 +3,10 @@
 Imports nothing of ``autopilot`` or ``mavlink_io``.
 """
 
-from sitl.airframe import Airframe, G, default_airframe, load_airframe
-from sitl.disturbance import Disturbance, DisturbanceConfig
-from sitl.dynamics import STATE_NAMES, linear_dynamics, nonlinear_dynamics, rotor_inputs
-from sitl.plant import Plant
+from quad_sitl.sitl.airframe import Airframe, G, default_airframe, load_airframe
+from quad_sitl.sitl.disturbance import Disturbance, DisturbanceConfig
+from quad_sitl.sitl.dynamics import STATE_NAMES, linear_dynamics, nonlinear_dynamics, rotor_inputs
+from quad_sitl.sitl.plant import Plant
 
 __all__ = [
     "STATE_NAMES",

@@ -13,6 +13,8 @@ from dataclasses import dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
 
+from quad_sitl.sitl.errors import InputError
+
 G = 9.81  # m/s², gravity used by the model and the controllers
 
 
@@ -86,25 +88,25 @@ class Airframe:
 
 
 def load_airframe(path: str | Path) -> Airframe:
-    """Read an airframe from a TOML file; unknown keys and bad values raise ``ValueError``."""
+    """Read an airframe from a TOML file; unknown keys and bad values raise ``InputError``."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ValueError(f"airframe file {path} does not exist") from None
+        raise InputError(f"airframe file {path} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"airframe file {path} is not valid TOML: {exc}") from None
+        raise InputError(f"airframe file {path} is not valid TOML: {exc}") from None
     known = {f.name for f in fields(Airframe)}
     unknown = sorted(set(data) - known)
     if unknown:
-        raise ValueError(f"airframe file {path}: unknown keys {', '.join(unknown)}")
+        raise InputError(f"airframe file {path}: unknown keys {', '.join(unknown)}")
     try:
         return Airframe(**data)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"airframe file {path}: {exc}") from None
+        raise InputError(f"airframe file {path}: {exc}") from None
 
 
 def default_airframe() -> Airframe:
     """The packaged Luukkonen (2011) airframe (identical to ``Airframe()``)."""
-    text = resources.files("sitl").joinpath("airframes/luukkonen2011.toml").read_text()
+    text = resources.files("quad_sitl.sitl").joinpath("airframes/luukkonen2011.toml").read_text()
     return Airframe(**tomllib.loads(text))

@@ -19,6 +19,11 @@ unit nor generator. This module's reading, and why:
 
 Everything is settable: magnitude, rate, channels, seed. Values are pure functions of simulated
 time: the same seed and time give the same q whatever the order of queries.
+
+*Cost.* The random kind draws its samples in blocks of ``_BLOCK`` from one PCG64 stream per
+seed, and any block is reached directly by advancing the stream (``PCG64.advance``), so the
+value at 24 hours costs what it costs at 0 s and nothing is kept but the current block. The
+value is cached for its 0.1 s interval: most physics ticks return it at once.
 """
 
 from __future__ import annotations
@@ -27,9 +32,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from sitl.airframe import Airframe, G
-from sitl.dynamics import DISTURBANCE_CHANNELS, ZERO_DISTURBANCE
+from quad_sitl.sitl.airframe import Airframe, G
+from quad_sitl.sitl.dynamics import DISTURBANCE_CHANNELS, ZERO_DISTURBANCE
 
 KINDS = ("none", "step", "sine", "random")
 AXIS_BITS = {name: 1 << i for i, name in enumerate(DISTURBANCE_CHANNELS)}
@@ -61,7 +65,7 @@ class DisturbanceConfig:
 class Disturbance:
     """Equivalent disturbance ``q(t)`` in the units of eq. (4), for one airframe."""
 
-    _BLOCK = 256  # random samples drawn at a time
+    _BLOCK = 256  # random samples drawn at a time (each a row of 6)
 
     def __init__(self, config: DisturbanceConfig, airframe: Airframe) -> None:
         self.config = config
@@ -79,8 +83,10 @@ class Disturbance:
         )
         self.peak = tuple(p if config.axes & (1 << i) else 0.0 for i, p in enumerate(peak))
         self._active = config.kind != "none" and any(self.peak)
-        self._rng = np.random.default_rng(config.seed)
-        self._samples = np.empty((0, 6))
+        self._block_index = -1  # the block of samples held, and its rows
+        self._block = np.empty((0, 6))
+        self._k = -1  # the interval whose value is cached, and that value
+        self._q = ZERO_DISTURBANCE
 
     def value(self, t: float) -> tuple[float, ...]:
         """q at simulated time ``t`` [s], a 6-tuple in the units of eq. (4)."""
@@ -95,18 +101,29 @@ class Disturbance:
         # random: sample k covers [t0 + k/rate, t0 + (k+1)/rate); the epsilon keeps a time that
         # lands exactly on a boundary (up to rounding) in the new interval.
         k = math.floor((t - cfg.t0) * cfg.rate_hz + 1e-9)
-        row = self._rows(k + 1)[k]
-        return tuple(float(p * r) for p, r in zip(self.peak, row, strict=True))
+        if k != self._k:
+            row = self._row(k)
+            self._k = k
+            self._q = tuple(float(p * r) for p, r in zip(self.peak, row, strict=True))
+        return self._q
 
     def table(self, n: int) -> np.ndarray:
         """The first ``n`` random samples as q values, shape (n, 6): what ``value`` returns
         in each 1/rate interval (for the compiled batch stepper)."""
-        return self._rows(n)[:n] * np.asarray(self.peak)
+        blocks = [self._draw(b) for b in range(-(-n // self._BLOCK))]
+        rows = np.concatenate(blocks) if blocks else np.empty((0, 6))
+        return rows[:n] * np.asarray(self.peak)
 
-    def _rows(self, n: int) -> np.ndarray:
-        """At least ``n`` raw samples in [-1, 1], drawn in blocks so the sequence does not
-        depend on how it was asked for."""
-        while n > len(self._samples):
-            block = self._rng.uniform(-1.0, 1.0, size=(self._BLOCK, 6))
-            self._samples = np.vstack([self._samples, block])
-        return self._samples
+    def _row(self, k: int) -> np.ndarray:
+        """Raw sample ``k``, in [-1, 1] (6,)."""
+        b, i = divmod(k, self._BLOCK)
+        if b != self._block_index:
+            self._block, self._block_index = self._draw(b), b
+        return self._block[i]
+
+    def _draw(self, b: int) -> np.ndarray:
+        """Block ``b`` of the seed's stream: the rows a generator seeded once would give
+        after drawing ``b`` blocks (uniform takes one 64-bit draw a number)."""
+        bits = np.random.PCG64(self.config.seed)  # what default_rng(seed) is built on
+        bits.advance(b * self._BLOCK * 6)
+        return np.random.Generator(bits).uniform(-1.0, 1.0, size=(self._BLOCK, 6))

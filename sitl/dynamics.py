@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from sitl.airframe import Airframe, G
+from quad_sitl.sitl.airframe import Airframe, G
 
 STATE_NAMES = (
     "x",
@@ -40,6 +40,10 @@ STATE_NAMES = (
     "psid",
 )
 N_STATES = 12
+# rad: the paper bounds |phi|, |theta| < pi/2, where Z-Y-X Euler angles meet their singularity;
+# beyond this the model means nothing. Attitude references stop here, and a vehicle past it is
+# a runaway.
+MODEL_TILT_MAX = 1.5
 DISTURBANCE_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 ZERO_DISTURBANCE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 

@@ -16,11 +16,11 @@ import math
 
 import numba
 import numpy as np
-
-from sitl import dynamics
-from sitl.airframe import Airframe
-from sitl.dynamics import linear_accel, nonlinear_accel_trig
-from sitl.jit_cache import drop_stale
+from quad_sitl.sitl import airframe as airframe_module
+from quad_sitl.sitl import dynamics
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.dynamics import linear_accel, nonlinear_accel_trig
+from quad_sitl.sitl.jit_cache import drop_stale
 
 _NONLINEAR = numba.njit(cache=True, inline="always")(nonlinear_accel_trig)
 _LINEAR = numba.njit(cache=True, inline="always")(linear_accel)
@@ -115,7 +115,9 @@ def _make_step(rk4):
 
 
 _STEP = {name: _make_step(rk4) for name, rk4 in RK4.items()}
-drop_stale([*RK4.values(), *_STEP.values()], [dynamics.__file__, __file__])
+# Built from eq. (1) in sitl/dynamics.py, which compiles in sitl/airframe.py's gravity G.
+SOURCES = (dynamics.__file__, airframe_module.__file__, __file__)
+drop_stale([*RK4.values(), *_STEP.values()], SOURCES)
 
 
 def airframe_vector(af: Airframe) -> np.ndarray:

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from sitl.airframe import Airframe
-from sitl.dynamics import MODELS, N_STATES, VIRTUAL_MODELS, rotor_inputs
-from sitl.integrator import rk4_step
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.compiled import require_numba
+from quad_sitl.sitl.dynamics import MODELS, N_STATES, VIRTUAL_MODELS, rotor_inputs
+from quad_sitl.sitl.integrator import rk4_step
 
 LANDED_STATE = (0.0,) * N_STATES
 BACKENDS = ("python", "numba")
@@ -47,7 +48,8 @@ class Plant:
         self.backend = backend
         self._compiled = None
         if backend == "numba":
-            from sitl.fast import CompiledStep  # imports numba: about a second
+            require_numba("--backend numba")
+            from quad_sitl.sitl.fast import CompiledStep  # imports numba: about a second
 
             self._compiled = CompiledStep(model, airframe, self.dt)
         self.state: tuple[float, ...] = (
@@ -66,9 +68,9 @@ class Plant:
 
     def step(self, omega: Sequence[float], q: Sequence[float], t: float = 0.0) -> tuple[float, ...]:
         """Advance one step of ``dt`` from time ``t`` with rotor speeds and disturbance held."""
-        if omega is not self._command:  # a new command: clip it once, not every step
+        if omega != self._command:  # a new command: clip it once, not every step
             w_max = self.airframe.omega_max
-            self._command = omega
+            self._command = tuple(omega)  # a copy: a list changed in place is a new command
             self.omega = tuple(
                 0.0 if wi < 0.0 else w_max if wi > w_max else float(wi) for wi in omega
             )

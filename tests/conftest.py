@@ -5,13 +5,12 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-
-from mavlink_io.links import free_udp_port
+from quad_sitl.mavlink_io.links import free_udp_port
+from quad_sitl.tools.child import cli_command
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -19,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def run_cli(*args: str, timeout: float = 300, cwd: Path | None = None, env=None):
     """``quad-sitl ARGS`` as a user runs it, from the repository unless ``cwd`` says."""
     return subprocess.run(
-        [sys.executable, "-m", "tools.cli", *args],
+        cli_command(*args),
         cwd=cwd or ROOT,
         capture_output=True,
         text=True,
@@ -34,17 +33,9 @@ class VehicleProcess:
     def __init__(self, state_dir: Path, *extra: str, port: int | None = None) -> None:
         self.port = port or free_udp_port()
         self.state_dir = state_dir
-        self.args = [
-            sys.executable,
-            "-m",
-            "tools.cli",
-            "run",
-            "--out",
-            f"udp:127.0.0.1:{self.port}",
-            "--state-dir",
-            str(state_dir),
-            *extra,
-        ]
+        self.args = cli_command(
+            "run", "--out", f"udp:127.0.0.1:{self.port}", "--state-dir", str(state_dir), *extra
+        )
         self.log = state_dir / f"vehicle-{self.port}.log"
         self.start()
 
@@ -99,7 +90,7 @@ def connect(port: int, timeout: float = 10.0):
 
 def command(m, cmd: int, *params: float, timeout: float = 3.0):
     """The result of COMMAND_LONG ``cmd``; fails the test when no ack comes."""
-    from tools.selftest import ack
+    from quad_sitl.tools.selftest import ack
 
     result = ack(m, cmd, *params, timeout=timeout)
     assert result is not None, f"no COMMAND_ACK for {cmd}"

@@ -7,13 +7,12 @@ vehicle's bytes are parsed as a client would: the protocol is exercised on the w
 from __future__ import annotations
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from autopilot.flight import FlightController
-from autopilot.params import ParameterSet
-from mavlink_io.frames import Home
-from mavlink_io.links import end_datagram
-from mavlink_io.params_proto import ParamStore
-from mavlink_io.vehicle import MavlinkVehicle
+from quad_sitl.autopilot.flight import FlightController
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.mavlink_io.frames import Home
+from quad_sitl.mavlink_io.links import end_datagram
+from quad_sitl.mavlink_io.params_proto import ParamStore
+from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
 M = mavlink
 

@@ -5,8 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
-from autopilot.authority import (
+from quad_sitl.autopilot.authority import (
     _dual_optimum,
     full_range_tilt_acceleration,
     interval_cost,
@@ -15,7 +14,7 @@ from autopilot.authority import (
     tilt_acceleration_limit,
     tilt_acceleration_rms,
 )
-from sitl.airframe import Airframe, G
+from quad_sitl.sitl.airframe import Airframe, G
 
 
 def test_without_authority_the_bound_is_the_free_drift():
@@ -93,10 +92,10 @@ def test_long_run_bound_falls_with_authority_and_scales():
 
 @pytest.mark.xdist_group("cores")  # the batch stepper on every core
 def test_no_simulated_controller_beats_the_bounds():
-    from autopilot.batch import fly_steps
-    from autopilot.params import ParameterSet
-    from autopilot.simulation import plant_airframe
-    from tools.study import VARIED
+    from quad_sitl.autopilot.batch import fly_steps
+    from quad_sitl.autopilot.params import ParameterSet
+    from quad_sitl.autopilot.simulation import plant_airframe
+    from quad_sitl.tools.study import VARIED
 
     af = Airframe()
     configs = ({}, {"COMP_XY": 1}, {"COMP_XY": 1, "COMP_XY_F": 25.0},

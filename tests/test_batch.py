@@ -2,11 +2,12 @@
 
 import numpy as np
 import pytest
-
-from autopilot.batch import BatchSimulation, Case
-from autopilot.cascade import Reference
-from autopilot.params import ParameterSet
-from autopilot.simulation import Simulation
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from quad_sitl.autopilot.batch import BatchSimulation, Case
+from quad_sitl.autopilot.cascade import Reference
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.autopilot.simulation import Simulation
 
 HOVER = (0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 CASES = [
@@ -118,3 +119,108 @@ def test_batch_equals_reference_from_a_moving_state(params):
             sim.step()
         want.append(sim.state)
     np.testing.assert_allclose(got, np.array(want), rtol=1e-9, atol=1e-9)
+
+
+def test_a_run_past_the_first_duration_draws_more_disturbance():
+    """The kernel's disturbance table was drawn for the duration given at construction; a
+    run beyond it used to hold the last sample for ever."""
+    params = {"DIST_KIND": 3, "DIST_SEED": 3}
+    ref = Reference(x=1.0, z=10.0)
+    batch = BatchSimulation([Case(ParameterSet(params), HOVER, ref)], 1.0)
+    got = batch.run(3.0, record_every=100)[:, 0]
+    np.testing.assert_allclose(got, reference_run(params, ref, 3.0), rtol=1e-9, atol=1e-9)
+
+
+# --- every parameter the kernel reads, varied at random against the readable path --------
+
+
+class _Recorder(ParameterSet):
+    """A ParameterSet that notes every name read from it."""
+
+    read: set = set()  # noqa: RUF012 - filled by the coverage test only
+
+    def __getitem__(self, name):
+        type(self).read.add(name)
+        return super().__getitem__(name)
+
+
+def kernel_reads() -> set[str]:
+    """The parameters ``autopilot.batch.pack`` reads: what the kernel flies with."""
+    from quad_sitl.autopilot.batch import pack
+    from quad_sitl.sitl.airframe import Airframe
+
+    _Recorder.read = set()
+    pack(Case(_Recorder({}), HOVER, Reference(z=10.0)), Airframe())
+    return set(_Recorder.read)
+
+
+RATE_SETS = [
+    {"SIM_RATE_HZ": 1000, "ATT_RATE_HZ": 500, "POS_RATE_HZ": 250},
+    {"SIM_RATE_HZ": 2000, "ATT_RATE_HZ": 1000, "POS_RATE_HZ": 100},
+    {"SIM_RATE_HZ": 500, "ATT_RATE_HZ": 250, "POS_RATE_HZ": 50},
+]
+# Ranges that keep a flight meaningful for 1.5 s (the table's own ranges are wider).
+RANGES = {
+    "POS_X_KP": (2, 30), "POS_X_KD": (0.5, 8), "POS_Y_KP": (2, 30), "POS_Y_KD": (0.5, 8),
+    "POS_Z_KP": (5, 50), "POS_Z_KD": (1, 12), "ATT_ROLL_KP": (2, 20), "ATT_ROLL_KD": (0.3, 4),
+    "ATT_PITCH_KP": (2, 20), "ATT_PITCH_KD": (0.3, 4), "ATT_YAW_KP": (2, 30),
+    "ATT_YAW_KD": (0.5, 5), "ATT_TILT_MAX": (0.1, 1.0), "POS_VEL_MAX": (0.5, 5),
+    "POS_ACC_MAX": (0.5, 6), "POS_LEASH": (0.0, 9.0), "THR_MIN": (0.0, 0.2),
+    "THR_MAX": (0.7, 1.0), "COMP_XY_F": (2, 40), "COMP_Z_F": (5, 150), "COMP_ATT_F": (5, 150),
+    "SIM_MASS_SCALE": (0.7, 1.5), "SIM_IXX_SCALE": (0.7, 1.5), "SIM_IYY_SCALE": (0.7, 1.5),
+    "SIM_IZZ_SCALE": (0.7, 1.5), "SIM_ARM_SCALE": (0.8, 1.2), "DIST_MAG": (0, 400),
+    "DIST_ATT_MAG": (0, 3), "DIST_RATE_HZ": (1, 50), "DIST_FREQ_HZ": (0.1, 5),
+    "DIST_T0": (0, 1.0),
+}  # fmt: skip
+SWITCHES = {
+    "POS_Z_FF": (0, 1), "POS_Z_TILT": (0, 1), "ATT_TILT_SMOOTH": (0, 1), "POS_SHAPE": (0, 1),
+    "ATT_D_MODE": (0, 1), "MIX_PRIORITY": (0, 1), "COMP_XY": (0, 1), "COMP_Z": (0, 1),
+    "COMP_ATT": (0, 1), "DIST_KIND": (0, 3), "DIST_AXES": (0, 63),
+    "DIST_SEED": (0, 16_777_215),
+}  # fmt: skip
+RATE_NAMES = {"SIM_RATE_HZ", "ATT_RATE_HZ", "POS_RATE_HZ"}
+FIXED = {"SIM_MODEL"}  # the kernel flies the nonlinear model only, and refuses the other
+
+
+def test_every_parameter_the_kernel_reads_is_varied_by_the_differential_test():
+    varied = set(RANGES) | set(SWITCHES) | RATE_NAMES | FIXED
+    assert kernel_reads() <= varied, kernel_reads() - varied
+
+
+@st.composite
+def parameter_sets(draw):
+    values = dict(draw(st.sampled_from(RATE_SETS)))
+    for name, (lo, hi) in RANGES.items():
+        if draw(st.booleans()):
+            values[name] = draw(st.floats(lo, hi))
+    for name, (lo, hi) in SWITCHES.items():
+        if draw(st.booleans()):
+            values[name] = draw(st.integers(lo, hi))
+    if values.get("THR_MIN", 0.05) >= values.get("THR_MAX", 0.95):
+        values.pop("THR_MIN")
+    return values
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    parameter_sets(),
+    st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(8, 12), st.floats(-3, 3)),
+    st.tuples(st.floats(-4, 4), st.floats(-4, 4), st.floats(-0.3, 0.3), st.floats(-2, 2)),
+)
+def test_kernel_equals_the_readable_cascade_for_random_parameters(params, target, motion):
+    vx, vy, tilt, psi = motion
+    state = (0.0, 0.0, 10.0, tilt, -tilt / 2, psi, vx, vy, 0.0, 0.0, 0.0, 0.0)
+    ref = Reference(x=target[0], y=target[1], z=target[2], psi=target[3])
+    duration = 1.5
+    batch = BatchSimulation([Case(ParameterSet(params), state, ref)], duration)
+    got = batch.run(duration, record_every=100)[:, 0]
+    sim = Simulation(ParameterSet(params), state=state, backend="numba")
+    sim.reference.x, sim.reference.y, sim.reference.z = ref.x, ref.y, ref.z
+    sim.reference.psi = ref.psi
+    per_record = 100  # ticks, as run(record_every=100) records
+    want = [sim.state]
+    for _ in range(round(duration / sim.plant.dt) // per_record):
+        for _ in range(per_record):
+            sim.step()
+        want.append(sim.state)
+    np.testing.assert_allclose(got, np.array(want), rtol=1e-9, atol=1e-9, err_msg=str(params))

@@ -5,12 +5,11 @@ import math
 
 import numpy as np
 import pytest
-
-from autopilot.compensator import DisturbanceObserver, zoh_double_pole
-from autopilot.experiment import hover_state
-from autopilot.params import ParameterSet
-from autopilot.simulation import Simulation
-from tools.study import SEED_CONDITIONS, seed_rows
+from quad_sitl.autopilot.compensator import DisturbanceObserver, zoh_double_pole
+from quad_sitl.autopilot.experiment import hover_state
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.autopilot.simulation import Simulation
+from quad_sitl.tools.study import SEED_CONDITIONS, seed_rows
 
 
 def _double_integrator(q, b=2.0, f=30.0, dt=0.004, steps=500, comp=True):

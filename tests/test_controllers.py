@@ -3,15 +3,19 @@
 import math
 
 import pytest
-
-from autopilot.attitude import attitude_pd, wrap_pi
-from autopilot.cascade import Cascade, Reference
-from autopilot.gains import Gains, Limits
-from autopilot.mixer import mix
-from autopilot.position import collective_thrust, hover_acceleration, limit_tilt, tilt_references
-from autopilot.shaping import AxisShaper, ShaperLimits
-from sitl.airframe import Airframe, G
-from sitl.dynamics import rotor_inputs
+from quad_sitl.autopilot.attitude import attitude_pd, wrap_pi
+from quad_sitl.autopilot.cascade import Cascade, Reference
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.mixer import mix
+from quad_sitl.autopilot.position import (
+    collective_thrust,
+    hover_acceleration,
+    limit_tilt,
+    tilt_references,
+)
+from quad_sitl.autopilot.shaping import AxisShaper, ShaperLimits
+from quad_sitl.sitl.airframe import Airframe, G
+from quad_sitl.sitl.dynamics import rotor_inputs
 
 AF = Airframe()
 GAINS = Gains()
@@ -50,7 +54,7 @@ def test_heading_rotation_keeps_gains_on_world_axes():
     assert th90 == pytest.approx(0, abs=1e-12)
     assert ph90 == pytest.approx(th0)
     # check with the plant: at yaw 90° a positive phi accelerates +x
-    from sitl.dynamics import nonlinear_dynamics
+    from quad_sitl.sitl.dynamics import nonlinear_dynamics
 
     d = nonlinear_dynamics(
         0, state(z=5, psi=math.pi / 2, phi=0.1), (AF.hover_omega,) * 4, (0.0,) * 6, AF

@@ -1,26 +1,20 @@
 """``quad-sitl demo``: the paper's steps over MAVLink match the offline steps."""
 
-import os
 import re
 
 import pytest
 
-from tests.conftest import ROOT, run_cli
+from tests.conftest import run_cli
 
 pytestmark = pytest.mark.slow
 
 
 def test_demo_flies_the_steps_and_matches_offline(tmp_path):
+    """From a user's folder with its own ``tools`` package (issue 19): it used to shadow ours."""
     png = tmp_path / "demo.png"
-    r = run_cli(
-        "demo",
-        "--step-duration",
-        "4",
-        "--plot",
-        str(png),
-        cwd=tmp_path,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
+    (tmp_path / "tools").mkdir()
+    (tmp_path / "tools" / "__init__.py").write_text("raise ImportError('the user package')\n")
+    r = run_cli("demo", "--step-duration", "4", "--plot", str(png), cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     rows = {}
     for line in r.stdout.splitlines():

@@ -1,9 +1,9 @@
 """Nothing acknowledged is lost: kill -9 while setting parameters; corrupt files at start."""
 
 import pytest
+from quad_sitl.autopilot.params import read_param_file
+from quad_sitl.mavlink_io.params_proto import ParamStore
 
-from autopilot.params import read_param_file
-from mavlink_io.params_proto import ParamStore
 from tests.conftest import free_udp_port, run_cli
 
 
@@ -44,7 +44,7 @@ def test_corrupt_file_at_start_is_reported(tmp_path):
 
 @pytest.mark.slow
 def test_parameters_survive_kill_9_at_any_moment(tmp_path):
-    from tools.selftest import kills
+    from quad_sitl.tools.selftest import kills
 
     k = kills(tmp_path, rounds=8)
     assert k["kills"] == 8 and k["intact"] == 8, k["lost"]

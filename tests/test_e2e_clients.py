@@ -9,9 +9,8 @@ import time
 from pathlib import Path
 
 import pytest
-
-from autopilot.params import PARAMS, read_param_file
-from mavlink_io.frames import Home
+from quad_sitl.autopilot.params import PARAMS, read_param_file
+from quad_sitl.mavlink_io.frames import Home
 
 pytestmark = pytest.mark.slow
 CLIENTS = Path(__file__).parent / "clients"
@@ -166,7 +165,8 @@ def test_mavsdk_reads_the_mission_and_is_told_at_once_that_uploads_are_refused(v
 
 
 def test_signed_mavproxy_and_pymavlink_fly_unsigned_orders_are_refused(vehicle, tmp_path):
-    from mavlink_io.signing import key_from_passphrase
+    from quad_sitl.mavlink_io.signing import key_from_passphrase
+
     from tests.conftest import command, connect, free_udp_port, wait_for
 
     keyfile = tmp_path / "signing.key"

@@ -11,12 +11,12 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from quad_sitl.autopilot.cascade import Cascade
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.recovery import POSITION_TOLERANCE, SPEED_TOLERANCE, convergence_bound
+from quad_sitl.mavlink_io import frames
+from quad_sitl.sitl.airframe import Airframe
 
-from autopilot.cascade import Cascade
-from autopilot.gains import Gains, Limits
-from autopilot.recovery import POSITION_TOLERANCE, SPEED_TOLERANCE, convergence_bound
-from mavlink_io import frames
-from sitl.airframe import Airframe
 from tests.conftest import command, connect
 from tests.test_recovery import TILT
 

@@ -5,8 +5,8 @@ import pytest
 
 pytest.importorskip("numba")
 
-from sitl.airframe import Airframe
-from sitl.plant import Plant
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.plant import Plant
 
 CASES = [
     ((0, 0, 10, 0, 0, 0, 0, 0, 0, 0, 0, 0), (620.0, 620.0, 620.0, 620.0), (0.0,) * 6),
@@ -33,7 +33,7 @@ def test_numba_step_equals_python_step(model, case):
 
 
 def test_full_step_identical_with_both_backends():
-    from autopilot.experiment import fly_step
+    from quad_sitl.autopilot.experiment import fly_step
 
     a = fly_step("x", 1.0, 3.0, backend="python")
     b = fly_step("x", 1.0, 3.0, backend="numba")

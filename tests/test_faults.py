@@ -3,8 +3,8 @@
 import math
 
 import pytest
+from quad_sitl.autopilot.flight import Mode
 
-from autopilot.flight import Mode
 from tests.mavlink_harness import Harness, M
 
 

@@ -3,8 +3,8 @@
 import math
 
 import pytest
+from quad_sitl.mavlink_io import frames
 
-from mavlink_io import frames
 from tests.mavlink_harness import Harness
 
 
@@ -81,3 +81,23 @@ def test_pos_x_gains_act_on_north_and_pos_y_on_east():
             assert abs(lp.x) < 0.05
         else:
             assert lp.y == pytest.approx(1.0, abs=0.02)
+
+
+def test_attitude_reports_body_rates_not_euler_rates():
+    """The model's state holds Euler-angle rates (eq. 1); ATTITUDE's rollspeed, pitchspeed
+    and yawspeed are FRD body rates. Pitched 0.5 rad and turning at 1 rad/s of yaw, the body
+    rolls at sin(0.5)·1 = 0.479 rad/s, where the Euler rates show 0."""
+    h = Harness()
+    # Pitched nose down by 0.5 rad (paper theta = +0.5), yawing at -1 rad/s in the paper's
+    # frame (+1 rad/s clockwise seen from above, MAVLink's positive yaw rate).
+    x = (0.0, 0.0, 10.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)
+    p, q, r = frames.body_rates_frd(x)
+    assert p == pytest.approx(math.sin(0.5) * 1.0)  # p = roll' - yaw'·sin(pitch), in NED
+    assert q == pytest.approx(0.0) and r == pytest.approx(math.cos(0.5))
+    h.fc.sim.reset_state(x)
+    att = h.vehicle.telemetry.attitude()
+    assert (att.rollspeed, att.pitchspeed, att.yawspeed) == pytest.approx((p, q, r), abs=1e-6)
+    assert att.rollspeed == pytest.approx(0.479, abs=1e-3)
+    # Level, body rates are the Euler rates with FRD's signs.
+    level = (0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3, -0.2, 0.1)
+    assert frames.body_rates_frd(level) == pytest.approx((0.3, 0.2, -0.1))

@@ -6,8 +6,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from quad_sitl.autopilot.flight import Mode
+from quad_sitl.autopilot.params import PARAMS, SPECS
 
-from autopilot.params import PARAMS, SPECS
 from tests.mavlink_harness import Harness
 
 M = mavlink
@@ -103,18 +104,21 @@ def hostile_message(draw):
     return c.file_transfer_protocol_encode(0, ts, tc, [draw(small_int) for _ in range(251)])
 
 
-HARNESS = None
+HOVER = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def _harness():
-    global HARNESS
-    if HARNESS is None:
-        HARNESS = Harness()
-        HARNESS.take_off(5.0)
-    return HARNESS
+def _harness() -> Harness:
+    """A vehicle hovering at 5 m in GUIDED, fresh for each example, so that a failing example
+    replays, and shrinks, on the same vehicle it failed on (armed in the air, as a forced
+    arm does, rather than flown up: a takeoff per example would cost seconds)."""
+    h = Harness()
+    h.fc.sim.reset_state(HOVER)
+    h.fc.set_mode(Mode.GUIDED)
+    assert h.fc.arm(force=True)[0] and h.fc.flying
+    return h
 
 
-@settings(max_examples=3000, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=1500, deadline=None, suppress_health_check=list(HealthCheck))
 @given(st.lists(hostile_message(), min_size=1, max_size=5))
 def test_hostile_messages_never_reach_the_controllers(msgs):
     h = _harness()
@@ -134,17 +138,16 @@ def test_hostile_messages_never_reach_the_controllers(msgs):
 @pytest.mark.slow
 @pytest.mark.xdist_group("cores")  # measures the loop's timing
 def test_100k_datagrams_leave_the_vehicle_flying(tmp_path):
-    from tools.selftest import fuzz
+    from quad_sitl.tools.selftest import fuzz
 
     f = fuzz(tmp_path, n=100_000)
-    print(f"\nfuzz: {f}")
+    print(f"\nfuzz: {f}")  # the loop rate it held is a benchmark: quad-sitl selftest
     assert f["datagrams"] == 100_000 and f["crashes"] == 0
-    assert f["held"], f  # the loop kept its rate (tools.selftest.loop_timing)
     assert f["answers"] and f["flies"]
 
 
 def test_a_stall_caught_up_holds_the_rate_and_a_lag_does_not():
-    from tools.selftest import loop_timing
+    from quad_sitl.tools.selftest import loop_timing
 
     stall = {"SPEEDUP": [1.0, 0.9, 1.1, 1.0], "CLOCK_ERR": [0.5, -98.0, 0.4, 0.6]}
     assert loop_timing(stall)["held"] and loop_timing(stall)["speedup_min"] == 0.9

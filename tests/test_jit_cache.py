@@ -37,7 +37,7 @@ def test_an_edited_dependency_reaches_the_cached_kernel(tmp_path):
     dep.write_text("import numba\n\n@numba.njit(cache=True)\ndef value():\n    return 1.0\n")
     (tmp_path / "guarded.py").write_text(
         KERNEL.format(
-            guard="from sitl.jit_cache import drop_stale",
+            guard="from quad_sitl.sitl.jit_cache import drop_stale",
             call="drop_stale([kernel], [dep.__file__, __file__])",
         )
     )
@@ -49,3 +49,14 @@ def test_an_edited_dependency_reaches_the_cached_kernel(tmp_path):
     assert _run(tmp_path, "guarded") == "2.5"
     # Numba alone keys the kernel by its own file, so it loads the old machine code.
     assert _run(tmp_path, "plain") == "1.5"
+
+
+def test_the_kernels_are_keyed_by_the_file_of_the_constants_they_compile_in():
+    """The batch kernel and the compiled plant step compile in G from sitl/airframe.py: an
+    edited G must reach them, so that file is in their cache key."""
+    from quad_sitl.autopilot import batch
+    from quad_sitl.sitl import airframe, dynamics, fast
+
+    for kernel in (batch, fast):
+        assert airframe.__file__ in kernel.SOURCES and dynamics.__file__ in kernel.SOURCES
+    assert fast.__file__ in batch.SOURCES

@@ -5,11 +5,11 @@ fixed ticks through the server's schedule; the server runs with a real UDP link.
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from quad_sitl.autopilot.flight import FlightController
+from quad_sitl.mavlink_io.links import Endpoint, UdpLink
+from quad_sitl.mavlink_io.server import Server
+from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
-from autopilot.flight import FlightController
-from mavlink_io.links import Endpoint, UdpLink
-from mavlink_io.server import Server
-from mavlink_io.vehicle import MavlinkVehicle
 from tests.conftest import free_udp_port
 
 M = mavlink

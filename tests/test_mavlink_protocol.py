@@ -5,10 +5,10 @@ import itertools
 import math
 
 import pytest
+from quad_sitl.autopilot.flight import Mode
+from quad_sitl.autopilot.params import PARAMS, read_param_file
+from quad_sitl.mavlink_io import identity
 
-from autopilot.flight import Mode
-from autopilot.params import PARAMS, read_param_file
-from mavlink_io import identity
 from tests.mavlink_harness import Harness, M
 
 ACCEPTED, DENIED, UNSUPPORTED, FAILED = 0, 2, 3, 4
@@ -75,8 +75,9 @@ def test_sys_status_bits_satisfy_mavsdk_health():
 
 
 def test_global_position_and_gps_from_the_settable_home():
-    from mavlink_io.frames import Home
-    from mavlink_io.vehicle import MavlinkVehicle
+    from quad_sitl.mavlink_io.frames import Home
+    from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
+
     from tests.mavlink_harness import MemoryLink
 
     h = Harness()
@@ -277,8 +278,15 @@ def test_arming_refusals_force_and_idempotent_repeats():
     assert h.command(400, 0)[0].result == ACCEPTED
     h.command(176, 1, 4)
     assert h.command(400, 1)[0].result == ACCEPTED
-    # MAVSDK retries with confirmation > 0: the same answer, not "already armed" trouble
+    # MAVSDK retries with confirmation > 0: the same answer, not "already armed" trouble.
+    # A retry is answered from the cache, not run again: a second ground station disarms
+    # meanwhile, and the retry must not arm the vehicle again.
+    other = M.MAVLink(None, srcSystem=255, srcComponent=191)
+    h.send_bytes(other.command_long_encode(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0).pack(other))
+    assert not h.fc.armed
     assert h.command(400, 1, confirmation=1)[0].result == ACCEPTED
+    assert not h.fc.armed, "the retry ran the arm again instead of repeating its answer"
+    assert h.command(400, 1)[0].result == ACCEPTED and h.fc.armed  # a new order runs
     assert h.command(400, 2)[0].result == DENIED
     assert h.command(400, math.nan)[0].result == DENIED
 
@@ -474,7 +482,7 @@ def test_global_int_setpoint():
 
 
 def test_attitude_target_is_the_papers_attitude_step_with_altitude_held():
-    from mavlink_io.frames import quaternion_from_euler
+    from quad_sitl.mavlink_io.frames import quaternion_from_euler
 
     h = Harness()
     h.take_off(10.0)
@@ -563,7 +571,10 @@ def test_statustext_for_pilot_events():
 def test_garbage_bytes_are_counted_not_fatal():
     h = Harness()
     h.send_bytes(b"\xfd\x09\x00\x00\x00\xff\xbe\x00\x00\x00garbage-garbage")
+    assert h.vehicle.counters["bad_frames"] >= 1
+    before = h.vehicle.counters["bad_frames"]
     h.send_bytes(bytes(range(256)))
+    assert h.vehicle.counters["bad_frames"] > before
     acks = h.command(512, M.MAVLINK_MSG_ID_HOME_POSITION)
     assert acks and acks[0].result == ACCEPTED
 

@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-
-from autopilot.metrics import step_metrics, step_metrics_batch
+from quad_sitl.autopilot.metrics import step_metrics, step_metrics_batch
 
 
 def test_first_order_response():

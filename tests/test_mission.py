@@ -1,9 +1,9 @@
 """The mission protocol: home as an ArduPilot-style one-item mission, uploads refused."""
 
 import pytest
+from quad_sitl.mavlink_io import identity
+from quad_sitl.mavlink_io.frames import Home
 
-from mavlink_io import identity
-from mavlink_io.frames import Home
 from tests.mavlink_harness import Harness, M
 
 MISSION, FENCE, RALLY = (

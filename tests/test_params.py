@@ -4,8 +4,7 @@ import math
 import os
 
 import pytest
-
-from autopilot.params import (
+from quad_sitl.autopilot.params import (
     GAIN_NAMES,
     PARAMS,
     ParameterError,

@@ -4,11 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from quad_sitl.sitl.airframe import Airframe, G, default_airframe, load_airframe
+from quad_sitl.sitl.dynamics import linear_dynamics, nonlinear_dynamics, rotor_inputs
+from quad_sitl.sitl.plant import Plant
 from scipy.integrate import solve_ivp
-
-from sitl.airframe import Airframe, G, default_airframe, load_airframe
-from sitl.dynamics import linear_dynamics, nonlinear_dynamics, rotor_inputs
-from sitl.plant import Plant
 
 AF = Airframe()
 Q0 = (0.0,) * 6

@@ -14,23 +14,22 @@ import os
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
-
-from autopilot.cascade import Cascade
-from autopilot.flight import FlightController, Mode
-from autopilot.gains import Gains, Limits
-from autopilot.linear import circle_criterion_holds, leash_sector
-from autopilot.params import ParameterSet
-from autopilot.position import leash_scale
-from autopilot.recovery import (
+from quad_sitl.autopilot.cascade import Cascade
+from quad_sitl.autopilot.flight import FlightController, Mode
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.linear import circle_criterion_holds, leash_sector
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.autopilot.position import leash_scale
+from quad_sitl.autopilot.recovery import (
     POSITION_TOLERANCE,
     SPEED_TOLERANCE,
     YAW_TOLERANCE,
     convergence_bound,
     tracking_time,
 )
-from autopilot.shaping import AxisShaper, ShaperLimits
-from autopilot.simulation import Simulation
-from sitl.airframe import Airframe
+from quad_sitl.autopilot.shaping import AxisShaper, ShaperLimits
+from quad_sitl.autopilot.simulation import Simulation
+from quad_sitl.sitl.airframe import Airframe
 
 AF = Airframe()
 TILT = Limits().tilt_max

@@ -4,8 +4,7 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from mavlink_io.signing import (
+from quad_sitl.mavlink_io.signing import (
     MINUTE,
     Signing,
     key_from_passphrase,
@@ -13,6 +12,7 @@ from mavlink_io.signing import (
     read_key_file,
     sign_encoder,
 )
+
 from tests.mavlink_harness import Harness
 
 M = mavlink
@@ -109,8 +109,9 @@ def test_signing_clock_survives_restarts(tmp_path):
 
 @pytest.mark.slow
 def test_forged_replayed_and_unsigned_orders_over_udp(tmp_path):
-    from tools.selftest import forgeries
+    from quad_sitl.tools.selftest import forgeries
 
     s = forgeries(tmp_path, n=20)
     assert s["genuine_accepted"] == 1
+    assert s["alive_after_forged"] and s["alive_after_replayed"] and s["alive_after_unsigned"]
     assert s["forged_rejected"] == s["replayed_rejected"] == s["unsigned_rejected"] == 20

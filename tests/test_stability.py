@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
-
-from autopilot.experiment import fly_step
-from autopilot.gains import Gains, Limits
-from autopilot.linear import axis_poles, cascade_poles
-from autopilot.params import ParameterSet
-from sitl.airframe import Airframe
+from quad_sitl.autopilot.experiment import fly_step
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.linear import axis_poles, cascade_poles
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.sitl.airframe import Airframe
 
 AF = Airframe()
 
@@ -50,7 +49,7 @@ def test_nonlinear_plant_diverges_with_rate_only_d_and_settles_with_error_rate()
 
 
 def test_margins_agree_with_the_poles():
-    from autopilot.linear import loop_margins, warnings_for
+    from quad_sitl.autopilot.linear import loop_margins, warnings_for
 
     good = {m.loop: m for m in loop_margins(Gains(), Limits(), AF)}
     assert all(m.phase_margin_deg > 45 for m in good.values())
@@ -70,7 +69,7 @@ def test_margins_agree_with_the_poles():
 def test_pm_of_a_pure_pd_on_a_double_integrator_is_analytic():
     import math
 
-    from autopilot.linear import loop_margins
+    from quad_sitl.autopilot.linear import loop_margins
 
     # z: L = (kp + kd s)/(m s²); at crossover the phase is -180 + atan(kd w / kp)
     g = Gains(z_kp=13.0, z_kd=3.0)
@@ -85,7 +84,7 @@ HEAVY = {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM
 
 def _steady(axis, smooth, plant=None, mix=0, seeds=16):
     """RMS error over the second half of a 1 m step, under the paper's disturbance, per seed."""
-    from autopilot.batch import fly_steps
+    from quad_sitl.autopilot.batch import fly_steps
 
     cases = [
         {"DIST_KIND": 3, "DIST_SEED": s, "ATT_TILT_SMOOTH": smooth, "MIX_PRIORITY": mix,

@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-
-from autopilot.experiment import STEP_AXES, fly_step
-from autopilot.params import ParameterSet
-from autopilot.simulation import Simulation
+from quad_sitl.autopilot.experiment import STEP_AXES, fly_step
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.autopilot.simulation import Simulation
 
 
 @pytest.mark.parametrize("axis", STEP_AXES)

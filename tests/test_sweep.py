@@ -8,20 +8,20 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from quad_sitl.autopilot.experiment import fly_step
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.tools import sweep_config
+from quad_sitl.tools.child import cli_command
+from quad_sitl.tools.sweep import run_chunk, sweep, task_of
+from quad_sitl.tools.sweep_config import METRICS, ConfigError
 
-from autopilot.experiment import fly_step
-from autopilot.params import ParameterSet
 from tests.conftest import run_cli
-from tools import sweep_config
-from tools.sweep import run_chunk, sweep, task_of
-from tools.sweep_config import METRICS, ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples" / "sweeps").glob("*.toml"))
@@ -178,9 +178,9 @@ def test_bad_recover_campaigns_are_refused(edit, message):
 def test_a_recover_row_is_the_flight_the_reference_simulation_flies():
     """The kernel's convergence time against the readable Simulation started from the same
     moving, tilted, mis-headed state, judged at the same instants by the same tolerances."""
-    from autopilot.recovery import POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE
-    from autopilot.simulation import Simulation
-    from tools.sweep import HOLD_S, RECORD_EVERY, recovery_state
+    from quad_sitl.autopilot.recovery import POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE
+    from quad_sitl.autopilot.simulation import Simulation
+    from quad_sitl.tools.sweep import HOLD_S, RECORD_EVERY, recovery_state
 
     config = sweep_config.parse(RECOVER)
     rows = run_chunk(task_of(config, 0, 4))
@@ -251,7 +251,7 @@ def test_ctrl_c_keeps_finished_chunks_and_resume_completes_them(tmp_path, schedu
     out = tmp_path / "c.csv"
     args = ["sweep", str(cfg), "--no-plots", *scheduler]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "tools.cli", *args, "--out", str(out)],
+        cli_command(*args, "--out", str(out)),
         cwd=ROOT,
         stderr=subprocess.PIPE,
         stdout=subprocess.PIPE,
@@ -288,6 +288,27 @@ def cluster():
     )
     yield c
     c.close()
+
+
+@pytest.mark.xdist_group("cores")
+@pytest.mark.slow
+def test_workers_with_several_threads_are_safe_on_numba_s_workqueue_layer(tmp_path, monkeypatch):
+    """Two threads in one worker fly chunks at once. Under the workqueue threading layer
+    (numba's fallback without TBB or OpenMP) concurrent launches aborted the worker: the
+    kernel's launches take turns there (autopilot.batch._Launcher)."""
+    distributed = pytest.importorskip("distributed")
+    monkeypatch.setenv("NUMBA_THREADING_LAYER", "workqueue")  # the workers inherit it
+    embedded = sweep(small(chunk=60), tmp_path / "e.csv", show_progress=False)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None
+    ) as c:
+        layer = distributed.Client(c).run(lambda: __import__("os").environ["NUMBA_THREADING_LAYER"])
+        assert set(layer.values()) == {"workqueue"}
+        dask = sweep(small(chunk=5), tmp_path / "d.csv", scheduler=c.scheduler_address,
+                     show_progress=False)  # fmt: skip
+    assert dask.flown == 60
+    for k in ("sample", "diverged", "steady_rms_error"):
+        np.testing.assert_array_equal(dask.data[k], embedded.data[k])
 
 
 @pytest.mark.xdist_group("cores")
@@ -335,7 +356,7 @@ def test_a_lost_worker_s_chunks_are_flown_elsewhere(tmp_path, cluster):
 @pytest.mark.slow
 def test_a_scheduler_that_does_not_answer_leaves_no_file(tmp_path):
     pytest.importorskip("distributed")
-    from mavlink_io.links import free_udp_port
+    from quad_sitl.mavlink_io.links import free_udp_port
 
     port = free_udp_port()  # nothing listens on TCP there either, in practice
     out = tmp_path / "none.csv"

@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 import pytest
+from quad_sitl.mavlink_io.wall_cap import BURST_S, HEADROOM, WALL_CAP_HZ, WallCap
 
-from mavlink_io.wall_cap import BURST_S, HEADROOM, WALL_CAP_HZ, WallCap
 from tests.conftest import command, connect
 from tests.mavlink_harness import Harness, M
 
@@ -81,6 +81,7 @@ def test_faster_than_real_time_each_stream_is_capped_per_wall_second():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("cores")  # times the stream's gaps: alone, not beside a sweep
 def test_a_paused_vehicle_process_resends_what_it_missed(vehicle):
     """End to end: ``quad-sitl run`` is stopped for 0.5 s (SIGSTOP, as a loaded machine may
     stall it), and a pymavlink ground station still gets every 50 Hz sample."""

@@ -9,7 +9,10 @@
 4. first HEARTBEAT after launch;
 5. PARAM_REQUEST_LIST complete, and PARAM_SET -> PARAM_VALUE round trip at 1x;
 6. the batch stepper: N = 10 000 vehicles, each with its own airframe scaling, disturbance
-   seed and gains, in one compiled call.
+   seed and gains, in one compiled call;
+7. soak: a vehicle hovering under the paper's random disturbance for hours of simulated time
+   at full speed; tick p99 over its last simulated minute, its memory, and the stall a
+   disturbance PARAM_SET then causes.
 """
 
 from __future__ import annotations
@@ -25,10 +28,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from autopilot.experiment import hover_state
-from autopilot.simulation import Simulation
-from mavlink_io.links import free_udp_port
-from tools.selftest import ack, start_vehicle
+from quad_sitl.autopilot.experiment import hover_state
+from quad_sitl.autopilot.simulation import Simulation
+from quad_sitl.mavlink_io.links import free_udp_port
+from quad_sitl.tools.selftest import ack, start_vehicle
 
 TARGET_HEADLESS = 1000.0  # x real time (time issue; the foundation issue asked for 100)
 
@@ -53,10 +56,62 @@ def measure_headless(backend: str, duration: float) -> tuple[float, float]:
     return duration / (time.perf_counter() - t0), setup
 
 
+def _rss_mb() -> float:
+    """This process's resident memory, MB (Linux)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def measure_soak(hours: float, backend: str = "numba") -> dict[str, float]:
+    """Hover under the paper's random disturbance for ``hours`` simulated hours, as fast as
+    the loop goes. Returns the tick p99 [ms] over the first and the last simulated minute,
+    memory [MB] at the start and the end, and the longest tick [ms] after a disturbance
+    PARAM_SET at the end (which rebuilds the disturbance)."""
+    from quad_sitl.autopilot.flight import FlightController, Mode
+    from quad_sitl.autopilot.params import ParameterSet
+
+    fc = FlightController(ParameterSet({"DIST_KIND": 3}), backend=backend)
+    fc.set_mode(Mode.GUIDED)
+    fc.arm()
+    fc.takeoff(10.0)
+    minute = round(60.0 / fc.dt)
+
+    def timed(n: int) -> list[float]:
+        out = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            fc.step()
+            out.append(time.perf_counter() - t0)
+        return out
+
+    first = timed(minute)
+    rss0 = _rss_mb()
+    for _ in range(max(0, round(hours * 3600.0 / fc.dt) - 2 * minute)):
+        fc.step()
+    last = timed(minute)
+    rss1 = _rss_mb()
+    fc.params.set("DIST_MAG", 200.0)
+    after = timed(100)
+    return {
+        "hours": fc.t / 3600.0,
+        "p99_first_ms": 1e3 * _p99(first),
+        "p99_last_ms": 1e3 * _p99(last),
+        "rss_start_mb": rss0,
+        "rss_end_mb": rss1,
+        "param_set_tick_ms": 1e3 * max(after),
+        "flying": fc.armed and abs(fc.state[2] - 10.0) < 1.0,
+    }
+
+
 def _batch_cases(n: int):
-    from autopilot.batch import Case
-    from autopilot.cascade import Reference
-    from autopilot.params import ParameterSet
+    from quad_sitl.autopilot.batch import Case
+    from quad_sitl.autopilot.cascade import Reference
+    from quad_sitl.autopilot.params import ParameterSet
 
     rng = random.Random(0)
     return [
@@ -78,7 +133,7 @@ def _batch_cases(n: int):
 
 def measure_batch(n: int, sim_seconds: float) -> float:
     """Vehicle-steps per wall second of the compiled batch stepper (best of three)."""
-    from autopilot.batch import BatchSimulation
+    from quad_sitl.autopilot.batch import BatchSimulation
 
     batch = BatchSimulation(_batch_cases(n), 3 * sim_seconds + 0.1)
     batch.run(0.01)  # compile or load the cache
@@ -190,7 +245,7 @@ def measure_run(
 
 def measure_realtime(seconds: float, state: str) -> dict[str, float]:
     """The vehicle's own loop statistics at 1x, from its NAMED_VALUE_FLOAT reports."""
-    from mavlink_io.server import LoopStats  # noqa: F401  (the figures' definitions)
+    from quad_sitl.mavlink_io.server import LoopStats  # noqa: F401  (the figures' definitions)
 
     port = free_udp_port()
     m = _client(port)
@@ -264,7 +319,7 @@ def measure_first_heartbeat(state: str, runs: int = 5) -> list[float]:
 
 def measure_params(state: str, sets: int = 200) -> tuple[float, list[float]]:
     """(seconds to receive every PARAM_VALUE, PARAM_SET round trips in seconds)."""
-    from autopilot.params import PARAMS
+    from quad_sitl.autopilot.params import PARAMS
 
     port = free_udp_port()
     m = _client(port)
@@ -309,7 +364,9 @@ def _verdict(ok: bool) -> str:
     return "meets" if ok else "MISSES"
 
 
-def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -> int:
+def run_bench(
+    duration: float, backend: str = "all", realtime_s: float = 10.0, soak_hours: float = 0.25
+) -> int:
     print(f"quad-sitl bench, {time.strftime('%Y-%m-%d %H:%M')}; {_machine()}")
     backends = ["python", "numba"] if backend == "all" else [backend]
     print(f"1. headless, nonlinear plant, full cascade, default rates ({duration:g} s simulated):")
@@ -379,4 +436,16 @@ def run_bench(duration: float, backend: str = "all", realtime_s: float = 10.0) -
         f"6. batch stepper, N = 10 000: {steps / 1e6:.2f} million vehicle-steps per second "
         f"({_verdict(steps >= 1e7)} 10 million; best of three)"
     )
+    if soak_hours > 0:
+        k = measure_soak(soak_hours)
+        grew = k["rss_end_mb"] - k["rss_start_mb"]
+        print(
+            f"7. soak, {k['hours']:.2f} h simulated under the random disturbance: tick p99 "
+            f"{k['p99_first_ms']:.3f} ms in the first minute, {k['p99_last_ms']:.3f} ms in the "
+            f"last ({_verdict(k['p99_last_ms'] <= 1.2 * k['p99_first_ms'] + 0.01)} no growth); "
+            f"memory {k['rss_start_mb']:.0f} -> {k['rss_end_mb']:.0f} MB "
+            f"({_verdict(grew < 5)} +5 MB); a disturbance PARAM_SET then costs one tick of "
+            f"{k['param_set_tick_ms']:.2f} ms ({_verdict(k['param_set_tick_ms'] < 10)} 10 ms); "
+            f"still flying: {'yes' if k['flying'] else 'NO'}"
+        )
     return 0

@@ -13,8 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from tools import sweep_config
-from tools.sweep import sweep
+from quad_sitl.tools import sweep_config
+from quad_sitl.tools.sweep import sweep
 
 TARGET_S = 300.0  # s for 100 000 ten-second flights on this machine, embedded
 CAMPAIGN = {

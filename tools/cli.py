@@ -1,7 +1,9 @@
 """``quad-sitl``: the command-line front end.
 
-Subcommands: ``step``, ``reproduce``, ``poles``, ``bench``, ``params``. A user mistake (unknown
-parameter, value out of range, bad file) prints one line and exits with status 2.
+Each subcommand is a function ``cmd_NAME`` below; ``build_parser`` lists them all with their
+flags (``quad-sitl --help``). A user mistake (an ``InputError``: unknown parameter, value out
+of range, bad file) prints one line and exits with status 2; anything else is a bug and shows
+its traceback.
 """
 
 from __future__ import annotations
@@ -12,21 +14,22 @@ import math
 import sys
 from pathlib import Path
 
-from autopilot.params import (
+from quad_sitl.autopilot.params import (
     PARAMS,
-    ParameterError,
     ParameterSet,
     format_param_file,
     parse_assignments,
     read_param_file,
 )
+from quad_sitl.sitl.compiled import INSTALL_HINT, numba_available, require_numba
+from quad_sitl.sitl.errors import InputError
+from quad_sitl.tools.child import ChildDiedError, FlightError
 
 DISTURBANCES = {"none": 0, "step": 1, "sine": 2, "random": 3, "paper": 3}
 EXIT_USAGE = 2
 
 
-class UserError(Exception):
-    """A mistake of the user's, reported in one line without a traceback."""
+UserError = InputError  # a mistake of the user's, reported in one line without a traceback
 
 
 def _load_params(args: argparse.Namespace) -> ParameterSet:
@@ -42,12 +45,12 @@ def _load_params(args: argparse.Namespace) -> ParameterSet:
 
 
 def _load_airframe(args: argparse.Namespace):
-    from sitl.airframe import Airframe, load_airframe
+    from quad_sitl.sitl.airframe import Airframe, load_airframe
 
     return load_airframe(args.airframe) if getattr(args, "airframe", None) else Airframe()
 
 
-def _add_common(p: argparse.ArgumentParser) -> None:
+def _add_common(p: argparse.ArgumentParser, airframe: bool = True) -> None:
     p.add_argument(
         "--set",
         action="append",
@@ -56,18 +59,21 @@ def _add_common(p: argparse.ArgumentParser) -> None:
         help="set a parameter (repeatable); see 'quad-sitl params --defaults'",
     )
     p.add_argument("--params", metavar="FILE", help="parameter file, MAVProxy 'NAME VALUE' format")
-    p.add_argument("--airframe", metavar="FILE.toml", help="airframe file (default Luukkonen 2011)")
+    if airframe:
+        p.add_argument(
+            "--airframe", metavar="FILE.toml", help="airframe file (default Luukkonen 2011)"
+        )
 
 
 def cmd_step(args: argparse.Namespace) -> int:
-    from autopilot.experiment import fly_step
+    from quad_sitl.autopilot.experiment import fly_step
 
     params = _load_params(args)
     af = _load_airframe(args)
     _warn_unstable(params, af)
     result = fly_step(args.axis, args.amplitude, args.duration, params, af, backend=args.backend)
     if args.plot:
-        from tools.plotting import plot_steps
+        from quad_sitl.tools.plotting import plot_steps
 
         plot_steps([result], args.plot, f"step on {args.axis}, amplitude {args.amplitude:g}")
     summary = result.summary()
@@ -93,9 +99,9 @@ def cmd_step(args: argparse.Namespace) -> int:
 
 
 def _warn_unstable(params: ParameterSet, af) -> None:
-    from autopilot.gains import Gains, Limits
-    from autopilot.linear import warnings_for
-    from autopilot.simulation import plant_airframe
+    from quad_sitl.autopilot.gains import Gains, Limits
+    from quad_sitl.autopilot.linear import warnings_for
+    from quad_sitl.autopilot.simulation import plant_airframe
 
     for w in warnings_for(Gains.from_params(params), Limits.from_params(params),
                           plant_airframe(params, af)):  # fmt: skip
@@ -111,7 +117,7 @@ def _json_num(v):
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from tools.study import (
+    from quad_sitl.tools.study import (
         bound_markdown,
         markdown_table,
         run_study,
@@ -121,9 +127,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     )
 
     base = _load_params(args).changed()
-    rows = run_study(base, backend=args.backend)
-    seeds = seed_rows(base=base)
-    seed_text = seed_markdown(seeds) + "\n" + bound_markdown(seeds, base)
+    af = _load_airframe(args)
+    rows = run_study(base, backend=args.backend, airframe=af)
+    if numba_available():
+        seeds = seed_rows(base=base, airframe=af)
+        seed_text = seed_markdown(seeds) + "\n" + bound_markdown(seeds, base, airframe=af)
+    else:  # 576 ten-second flights: the batch stepper's job, minutes in Python
+        seed_text = f"The 16-seed table needs the compiled batch stepper: {INSTALL_HINT}\n"
     paths = write_outputs(rows, Path(args.out), seed_text)
     print(markdown_table([r.record() for r in rows]))
     print(seed_text)
@@ -132,9 +142,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_poles(args: argparse.Namespace) -> int:
-    from autopilot.gains import Gains, Limits
-    from autopilot.linear import cascade_poles
-    from autopilot.simulation import plant_airframe
+    from quad_sitl.autopilot.gains import Gains, Limits
+    from quad_sitl.autopilot.linear import cascade_poles
+    from quad_sitl.autopilot.simulation import plant_airframe
 
     params = _load_params(args)
     af = plant_airframe(params, _load_airframe(args))
@@ -144,7 +154,7 @@ def cmd_poles(args: argparse.Namespace) -> int:
     unstable = [p.axis for p in poles.values() if not p.stable]
     for p in poles.values():
         print("  " + p.describe())
-    from autopilot.linear import loop_margins
+    from quad_sitl.autopilot.linear import loop_margins
 
     print("loop margins (open loop broken at each loop's input):")
     for m in loop_margins(Gains.from_params(params), Limits.from_params(params), af):
@@ -156,28 +166,31 @@ def cmd_poles(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from tools.bench import run_bench
+    require_numba("quad-sitl bench")
+    from quad_sitl.tools.bench import run_bench
 
     if args.sweep:
-        from tools.bench_sweep import run_sweep_bench
+        from quad_sitl.tools.bench_sweep import run_sweep_bench
 
         return run_sweep_bench(args.sweep, args.cluster_samples, args.max_workers)
-    return run_bench(args.duration, args.backend, args.realtime_seconds)
+    return run_bench(args.duration, args.backend, args.realtime_seconds, args.soak_hours)
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from tools.tune import report, tune
+    require_numba("quad-sitl tune")
+    from quad_sitl.tools.tune import report, tune
 
     base = _load_params(args).changed()
     result = tune(args.axis, args.settling, args.overshoot, base,
-                  max_evaluations=args.evaluations)  # fmt: skip
+                  max_evaluations=args.evaluations, airframe=_load_airframe(args))  # fmt: skip
     print(report(result, args.settling, args.overshoot, base))
     return 0
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from tools import sweep_config
-    from tools.sweep import summary, sweep
+    require_numba("quad-sitl sweep")
+    from quad_sitl.tools import sweep_config
+    from quad_sitl.tools.sweep import summary, sweep
 
     try:
         config = sweep_config.load(args.config)
@@ -202,7 +215,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"\nflew {result.flown} flights in {result.wall_s:.1f} s ({rate:.0f} flights/s)")
     print(f"rows in {out}")
     if not args.no_plots:
-        from tools.sweep_plots import plot_histograms, plot_map
+        from quad_sitl.tools.sweep_plots import plot_histograms, plot_map
 
         stem = out.with_suffix("")
         print(f"wrote {plot_histograms(config, result.data, Path(f'{stem}_hist.png'))}")
@@ -214,19 +227,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_selftest(args: argparse.Namespace) -> int:
-    from tools.selftest import run_selftest
+    from quad_sitl.tools.selftest import run_selftest
 
     return run_selftest()
 
 
 def cmd_demo_lazy(args: argparse.Namespace) -> int:
-    from tools.demo import cmd_demo
+    from quad_sitl.tools.demo import cmd_demo
 
     return cmd_demo(args)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from tools.tlog_plot import plot_tlog
+    from quad_sitl.tools.tlog_plot import plot_tlog
 
     print(f"wrote {plot_tlog(args.log, args.out)}")
     return 0
@@ -274,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_step)
 
     p = sub.add_parser("run", help="start the MAVLink vehicle (real time)")
-    from tools.run import add_arguments, cmd_run
+    from quad_sitl.tools.run import add_arguments, cmd_run
 
     add_arguments(p)
     _add_common(p)
@@ -342,13 +355,20 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="instead: sweep throughput, N ten-second flights embedded, then local clusters",
     )
+    p.add_argument(
+        "--soak-hours",
+        type=float,
+        default=0.25,
+        metavar="H",
+        help="simulated hours of the soak item, at full speed (default 0.25; 0 skips it)",
+    )
     p.add_argument("--cluster-samples", type=int, default=8000, metavar="N")
     p.add_argument("--max-workers", type=int, default=4, metavar="N")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("params", help="print parameters as a MAVProxy parameter file")
     p.add_argument("--defaults", action="store_true", help="print the defaults")
-    _add_common(p)
+    _add_common(p, airframe=False)  # parameters do not depend on the airframe
     p.set_defaults(func=cmd_params, disturbance=None)
     return parser
 
@@ -358,9 +378,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ParameterError, UserError, ValueError, RuntimeError) as exc:
+    except InputError as exc:  # ParameterError, ConfigError and the rest validate input
         print(f"quad-sitl: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except (ChildDiedError, FlightError) as exc:  # the demo's vehicle died or did not answer
+        print(f"quad-sitl: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

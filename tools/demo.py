@@ -9,19 +9,18 @@ beside those of the offline ``quad-sitl step`` for the same step, then the vehic
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
 
 import numpy as np
-
-from autopilot.experiment import StepResult, fly_step
-from autopilot.metrics import StepMetrics, step_metrics
-from mavlink_io.links import free_udp_port
+from quad_sitl.autopilot.experiment import StepResult, fly_step
+from quad_sitl.autopilot.metrics import StepMetrics, step_metrics
+from quad_sitl.mavlink_io.links import free_udp_port
+from quad_sitl.tools.child import Child, FlightError
 
 HOVER_ALT = 5.0  # m
+
 STREAM_HZ = 50.0
 
 
@@ -38,13 +37,18 @@ class GroundStep:
 class GroundStation:
     """A few pymavlink helpers; everything over the real UDP link."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, alive=lambda: None) -> None:
+        """``alive()`` raises if the vehicle has died (``Child.check_alive``), so a vehicle
+        that fails to start is reported at once, with its error, not after 10 s."""
         from pymavlink import mavutil
 
         self.mavutil = mavutil
         self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
-        if self.m.wait_heartbeat(timeout=10) is None:
-            raise RuntimeError("no heartbeat from the vehicle within 10 s")
+        deadline = time.monotonic() + 10.0
+        while self.m.wait_heartbeat(timeout=0.5) is None:
+            alive()
+            if time.monotonic() > deadline:
+                raise FlightError("no heartbeat from the vehicle within 10 s")
 
     def command(self, cmd: int, *params: float, timeout: float = 3.0) -> int:
         p = list(params) + [0.0] * (7 - len(params))
@@ -54,7 +58,7 @@ class GroundStation:
             ack = self.m.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
             if ack is not None and ack.command == cmd:
                 return ack.result
-        raise RuntimeError(f"no COMMAND_ACK for command {cmd}")
+        raise FlightError(f"no COMMAND_ACK for command {cmd}")
 
     def stream(self, msg_id: int, hz: float) -> None:
         self.command(511, msg_id, 1e6 / hz)
@@ -104,11 +108,11 @@ class GroundStation:
             msg = self.m.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.5)
             if msg is not None and predicate(msg):
                 return
-        raise RuntimeError(f"timed out waiting for {what}")
+        raise FlightError(f"timed out waiting for {what}")
 
 
-def fly_demo(port: int, step_s: float, log=print) -> list[GroundStep]:
-    gs = GroundStation(port)
+def fly_demo(port: int, step_s: float, log=print, alive=lambda: None) -> list[GroundStep]:
+    gs = GroundStation(port, alive)
     M = gs.mavutil.mavlink
     gs.stream(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, STREAM_HZ)
     gs.stream(M.MAVLINK_MSG_ID_ATTITUDE, STREAM_HZ)
@@ -117,7 +121,7 @@ def fly_demo(port: int, step_s: float, log=print) -> list[GroundStep]:
     for cmd, params in ((176, (1, 4)), (400, (1,)), (22, (0, 0, 0, 0, 0, 0, HOVER_ALT))):
         result = gs.command(cmd, *params)
         if result != M.MAV_RESULT_ACCEPTED:
-            raise RuntimeError(f"command {cmd} refused with result {result}")
+            raise FlightError(f"command {cmd} refused with result {result}")
     gs.wait(lambda m: m.z < -(HOVER_ALT - 0.02) and abs(m.vz) < 0.02, 30, "the takeoff")
     time.sleep(1.0)
     target = [0.0, 0.0, -HOVER_ALT, 0.0]  # north, east, down, yaw
@@ -131,7 +135,7 @@ def fly_demo(port: int, step_s: float, log=print) -> list[GroundStep]:
         rec = gs.record(step_s)
         offline = fly_step(axis, 1.0, step_s)
         if before is None:
-            raise RuntimeError("no POSITION_TARGET_LOCAL_NED from the vehicle before the step")
+            raise FlightError("no POSITION_TARGET_LOCAL_NED from the vehicle before the step")
         t_step = step_time(rec, index, before, offline)
         if axis == "yaw":
             t, y = np.array(rec["yaw_t"]), np.array(rec["yaw"])
@@ -180,7 +184,7 @@ def step_time(
     if index == 3:
         new = np.flatnonzero(np.abs(v - old) > 1e-3)
         if len(new) == 0:
-            raise RuntimeError("could not see the yaw step in POSITION_TARGET_LOCAL_NED")
+            raise FlightError("could not see the yaw step in POSITION_TARGET_LOCAL_NED")
         return float(0.5 * (t[new[0] - 1] + t[new[0]]))
     return _crossing(t, np.abs(v - old)) - _crossing(
         offline.trajectory.t,
@@ -191,7 +195,7 @@ def step_time(
 def _crossing(t: np.ndarray, moved: np.ndarray) -> float:
     k = int(np.argmax(moved >= START_M))
     if moved[k] < START_M or k == 0:
-        raise RuntimeError("could not see the step in the shaped reference")
+        raise FlightError("could not see the step in the shaped reference")
     f = (START_M - moved[k - 1]) / (moved[k] - moved[k - 1])
     return float(t[k - 1] + f * (t[k] - t[k - 1]))
 
@@ -213,7 +217,7 @@ def format_table(steps: list[GroundStep]) -> str:
 
 
 def plot_demo(steps: list[GroundStep], path: str) -> None:
-    from tools.plotting import _pyplot
+    from quad_sitl.tools.plotting import _pyplot
 
     plt = _pyplot()
     fig, axes = plt.subplots(len(steps), 1, figsize=(7, 2.3 * len(steps)))
@@ -236,29 +240,18 @@ def plot_demo(steps: list[GroundStep], path: str) -> None:
 def cmd_demo(args) -> int:
     port = free_udp_port()
     with tempfile.TemporaryDirectory(prefix="quad-sitl-demo-") as state:
-        cmd = [
-            sys.executable,
-            "-m",
-            "tools.cli",
-            "run",
-            "--out",
-            f"udp:127.0.0.1:{port}",
-            "--state-dir",
-            state,
-            "--quiet",
-        ]
-        vehicle = subprocess.Popen(
-            cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-        )
+        vehicle = Child("run", "--out", f"udp:127.0.0.1:{port}", "--state-dir", state, "--quiet")
         try:
             print(f"demo: vehicle started (pid {vehicle.pid}), ground station on udp port {port}")
-            steps = fly_demo(port, args.step_duration)
-        finally:
-            vehicle.terminate()
             try:
-                vehicle.wait(10)
-            except subprocess.TimeoutExpired:
-                vehicle.kill()
+                steps = fly_demo(port, args.step_duration, alive=vehicle.check_alive)
+            except FlightError as exc:
+                vehicle.check_alive()  # a dead vehicle is the cause: say what it said
+                tail = vehicle.error_tail()
+                said = f"; the vehicle said:\n{tail}" if tail else ""
+                raise FlightError(f"{exc}{said}") from exc
+        finally:
+            vehicle.stop()
     print()
     print("unit steps, measured on the ground side from telemetry at 50 Hz:")
     print(format_table(steps))

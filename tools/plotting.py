@@ -6,7 +6,8 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from autopilot.experiment import POSITION_AXES, StepResult
+from quad_sitl.autopilot.experiment import POSITION_AXES, StepResult
+from quad_sitl.sitl.errors import InputError
 
 UNITS = {"x": "m", "y": "m", "z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
 
@@ -15,7 +16,7 @@ def _pyplot():
     try:
         import matplotlib
     except ImportError:
-        raise RuntimeError("plots need matplotlib: pip install 'quad-sitl[plots]'") from None
+        raise InputError("plots need matplotlib: pip install 'quad-sitl[plots]'") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

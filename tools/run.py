@@ -13,15 +13,16 @@ import signal
 import sys
 from pathlib import Path
 
-from autopilot.flight import FlightController
-from autopilot.params import ParameterSet, parse_assignments, read_param_file
-from mavlink_io import frames
-from mavlink_io.links import Endpoint, UdpLink, parse_endpoint
-from mavlink_io.params_proto import ParamStore
-from mavlink_io.server import Server
-from mavlink_io.signing import Signing, read_key_file
-from mavlink_io.tlog import TlogWriter
-from mavlink_io.vehicle import MavlinkVehicle
+from quad_sitl.autopilot.flight import FlightController
+from quad_sitl.autopilot.params import ParameterSet, parse_assignments, read_param_file
+from quad_sitl.mavlink_io import frames
+from quad_sitl.mavlink_io.links import Endpoint, UdpLink, parse_endpoint
+from quad_sitl.mavlink_io.params_proto import ParamStore
+from quad_sitl.mavlink_io.server import Server
+from quad_sitl.mavlink_io.signing import Signing, read_key_file
+from quad_sitl.mavlink_io.tlog import TlogWriter
+from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
+from quad_sitl.sitl.errors import InputError
 
 GCS_PORT = 14550
 SDK_PORT = 14540
@@ -88,14 +89,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def build(args: argparse.Namespace):
-    """The vehicle, its server, and what to print; raises ValueError for user mistakes."""
-    from sitl.airframe import Airframe, load_airframe
+    """The vehicle, its server, and what to print; raises InputError for user mistakes."""
+    from quad_sitl.sitl.airframe import Airframe, load_airframe
 
     if args.instance < 0 or args.instance > 200:
-        raise ValueError(f"--instance must be in 0..200, got {args.instance}")
+        raise InputError(f"--instance must be in 0..200, got {args.instance}")
     sysid = args.sysid if args.sysid is not None else 1 + args.instance
     if not 1 <= sysid <= 255:
-        raise ValueError(f"--sysid must be in 1..255, got {sysid}")
+        raise InputError(f"--sysid must be in 1..255, got {sysid}")
     home = frames.parse_home(args.home) if args.home else frames.Home()
     outs = [parse_endpoint(o, "out", args.allow_remote) for o in args.out] or [
         Endpoint("out", "127.0.0.1", GCS_PORT),
@@ -105,7 +106,7 @@ def build(args: argparse.Namespace):
 
     state_dir = Path(args.state_dir)
     if not state_dir.is_dir():
-        raise ValueError(f"--state-dir {state_dir} is not a directory")
+        raise InputError(f"--state-dir {state_dir} is not a directory")
     store = ParamStore(state_dir / f"quad-sitl-sys{sysid}.parm")
     saved, warning = store.load()
     params = ParameterSet(saved)
@@ -117,19 +118,22 @@ def build(args: argparse.Namespace):
     if params.changed() != saved:
         store.save(params.changed())
 
-    recorder = None
-    if args.log:
-        recorder = TlogWriter(Path(args.log), sysid, lambda: fc.t)
     signing = None
     if args.signing_key:
         signing = Signing(
             read_key_file(args.signing_key), state_dir / f"quad-sitl-sys{sysid}.signing-clock"
         )
-    vehicle = MavlinkVehicle(fc, sysid, home, store, recorder, signing=signing)
+    links: list[UdpLink] = []
     try:
-        links = [UdpLink(e, sysid, 1) for e in outs + listens]
+        for e in outs + listens:
+            links.append(UdpLink(e, sysid, 1))
+        recorder = TlogWriter(Path(args.log), sysid, lambda: fc.t) if args.log else None
     except OSError as exc:
-        raise ValueError(f"cannot open a link: {exc}") from None
+        for link in links:  # a later link or the log failed: close what was opened
+            link.close()
+        raise InputError(f"cannot open {e if len(links) < len(outs + listens) else 'the log'}: "
+                         f"{exc}") from None  # fmt: skip
+    vehicle = MavlinkVehicle(fc, sysid, home, store, recorder, signing=signing)
     server = Server(vehicle, links, parse_speedup(args.speedup))
     if warning:
         vehicle.statustext(warning, "warning")
@@ -142,9 +146,9 @@ def parse_speedup(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise ValueError(f"--speedup expects a number or 'max', got {text!r}") from None
+        raise InputError(f"--speedup expects a number or 'max', got {text!r}") from None
     if not (math.isfinite(value) and 0 < value <= 1e6):
-        raise ValueError(f"--speedup must be in (0, 1e6] or 'max', got {text!r}")
+        raise InputError(f"--speedup must be in (0, 1e6] or 'max', got {text!r}")
     return value
 
 
@@ -181,6 +185,9 @@ def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
     n, e, d = frames.ned_from_nwu(x[0], x[1], x[2])
     r, p, y = frames.euler_ned_from_paper(x[3], x[4], x[5])
     clients = sum(link.live_peers() for link in links)
+    send_errors = sum(getattr(link, "send_errors", 0) for link in links)
+    last = next((link.last_send_error for link in links if getattr(link, "last_send_error", "")),
+                "")  # fmt: skip
     c = vehicle.counters
     refused = (c["rejected_setpoints"] + c["refused_commands"] + vehicle.params.refused
                + (sum(v for k, v in vehicle.signing.counters.items() if k != "accepted")
@@ -189,7 +196,10 @@ def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
         f"t={fc.t:8.1f}s {fc.mode.value:<6} {'ARMED' if fc.armed else 'disarmed':<8} "
         f"N{n:+7.2f} E{e:+7.2f} D{d:+7.2f} m  roll{math.degrees(r):+6.1f} "
         f"pitch{math.degrees(p):+6.1f} yaw{math.degrees(y):+7.1f} deg  clients {clients}  "
-        f"refused {refused}, ignored {c['ignored_target']}, bad frames {c['bad_frames']}  "
+        f"refused {refused}, ignored {c['ignored_target']}, bad frames {c['bad_frames']}"
+        + (f", send errors {send_errors} ({last})" if send_errors else "")
+        + (f", LOG ERRORS {c['log_errors']}" if c["log_errors"] else "")
+        + "  "
         f"tick {stats['period_mean_ms']:.3f}/{stats['period_p99_ms']:.2f}/"
         f"{stats['period_max_ms']:.1f} ms mean/p99/max, {stats['overruns']} overruns, "
         f"x{stats['speedup']:.1f}, clock {stats['clock_err_ms']:+.2f} ms, "
@@ -212,8 +222,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     def report(v: MavlinkVehicle, stats: dict) -> None:
         if not args.quiet:
             print(status_line(v, stats, server.links), flush=True)
-        if recorder is not None:
-            recorder.flush()
+        v.flush_log()
 
     try:
         server.run(args.duration, report)

@@ -23,7 +23,6 @@ import signal
 import socket
 import statistics
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -31,16 +30,16 @@ from pathlib import Path
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from autopilot.params import read_param_file
-from mavlink_io.links import free_udp_port
+from quad_sitl.autopilot.params import read_param_file
+from quad_sitl.mavlink_io.links import free_udp_port
+from quad_sitl.tools.child import cli_command
 
 M = mavlink
 
 
 def start_vehicle(state: Path, port: int, *extra: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "tools.cli", "run", "--out", f"udp:127.0.0.1:{port}",
-           "--state-dir", str(state), "--quiet", *extra]  # fmt: skip
+    cmd = cli_command("run", "--out", f"udp:127.0.0.1:{port}", "--state-dir", str(state),
+                      "--quiet", *extra)  # fmt: skip
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -222,7 +221,7 @@ def flood(state: Path, seconds: float = 5.0, rate: float = 10_000.0) -> dict:
                     sent[0] += 1
                 time.sleep(0.002)
 
-        counts, loop, acks = [0, 0, 0], {}, []
+        counts, loop, acks, commands = [0, 0, 0], {}, [], [0]
         th = threading.Thread(target=flooder, daemon=True)
         t_start = next_cmd = sent_at = time.monotonic()
         th.start()
@@ -240,6 +239,7 @@ def flood(state: Path, seconds: float = 5.0, rate: float = 10_000.0) -> dict:
                 if time.monotonic() >= next_cmd:
                     sent_at = time.monotonic()
                     clients[2].mav.command_long_send(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)
+                    commands[0] += 1
                     next_cmd = sent_at + 0.1
                 time.sleep(0.001)
         finally:
@@ -247,7 +247,14 @@ def flood(state: Path, seconds: float = 5.0, rate: float = 10_000.0) -> dict:
             th.join()
             sock.close()
         wall = time.monotonic() - t_start
+        deadline = time.monotonic() + 1.0  # the last command's ack may still be on its way
+        while len(acks) < commands[0] and time.monotonic() < deadline:
+            msg = clients[2].recv_match(type="COMMAND_ACK", blocking=True, timeout=0.1)
+            if msg is not None:
+                acks.append(time.monotonic() - sent_at)
         return {
+            "flood_sent": sent[0],
+            "commands": commands[0],
             "flood_rate": sent[0] / wall,
             "attitude_hz": [n / wall for n in counts],
             **loop_timing(loop),
@@ -300,7 +307,7 @@ def kills(state: Path, rounds: int = 8, seed: int = 1) -> dict:
 
 
 def forgeries(state: Path, n: int = 20) -> dict:
-    from mavlink_io.signing import key_from_passphrase, sign_encoder
+    from quad_sitl.mavlink_io.signing import key_from_passphrase, sign_encoder
 
     keyfile = state / "selftest.key"
     keyfile.write_text("selftest-passphrase\n")
@@ -335,18 +342,26 @@ def forgeries(state: Path, n: int = 20) -> dict:
             return count
 
         cmd = (1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)  # harmless: REQUEST_MESSAGE HOME_POSITION
-        genuine = good.command_long_encode(*cmd).pack(good)
-        accepted = acks_for([genuine])
-        forged = [forger.command_long_encode(*cmd).pack(forger) for _ in range(n)]
-        replayed = [genuine] * n
-        unsigned = [plain.command_long_encode(*cmd).pack(plain) for _ in range(n)]
-        return {
-            "genuine_accepted": accepted,
-            "forged_rejected": n - acks_for(forged),
-            "replayed_rejected": n - acks_for(replayed),
-            "unsigned_rejected": n - acks_for(unsigned),
-            "sent_each": n,
+
+        def genuine() -> bytes:  # a fresh signature each time: a new timestamp
+            return good.command_long_encode(*cmd).pack(good)
+
+        first = genuine()
+        out = {"genuine_accepted": acks_for([first]), "sent_each": n}
+        batches = {
+            "forged": [forger.command_long_encode(*cmd).pack(forger) for _ in range(n)],
+            "replayed": [first] * n,
+            "unsigned": [plain.command_long_encode(*cmd).pack(plain) for _ in range(n)],
         }
+        for name, frames in batches.items():
+            # A batch counts as rejected only if no order of it was answered and the vehicle,
+            # alive, still answers a genuine order right after it: a vehicle that died on
+            # the first hostile datagram must not score full marks.
+            answered = acks_for(frames)
+            alive = proc.poll() is None and acks_for([genuine()]) == 1
+            out[f"{name}_rejected"] = n - answered if alive else 0
+            out[f"alive_after_{name}"] = alive
+        return out
     finally:
         sock.close()
         stop(proc)
@@ -389,12 +404,13 @@ def run_selftest() -> int:
         s = forgeries(root / "forgeries")
         n = s["sent_each"]
         good = (s["genuine_accepted"] == 1 and s["forged_rejected"] == n
-                and s["replayed_rejected"] == n and s["unsigned_rejected"] == n)  # fmt: skip
+                and s["replayed_rejected"] == n and s["unsigned_rejected"] == n
+                and s["alive_after_unsigned"])  # fmt: skip
         ok &= good
         print(
             f"4. signing: forged {s['forged_rejected']}/{n}, replayed "
             f"{s['replayed_rejected']}/{n}, unsigned {s['unsigned_rejected']}/{n} rejected; "
-            f"the genuine order accepted  [{'ok' if good else 'FAIL'}]"
+            f"the genuine order accepted, and again after each batch  [{'ok' if good else 'FAIL'}]"
         )
     print("selftest: " + ("all checks passed" if ok else "FAILED"))
     return 0 if ok else 1

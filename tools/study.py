@@ -30,10 +30,12 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from autopilot.experiment import POSITION_AXES, StepResult, fly_step
-from autopilot.metrics import METRIC_NAMES
-from autopilot.params import ParameterSet
-from tools.progress import Progress
+from quad_sitl.autopilot.authority import PLANTS
+from quad_sitl.autopilot.experiment import POSITION_AXES, StepResult, fly_step
+from quad_sitl.autopilot.metrics import METRIC_NAMES
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.tools.progress import Progress
 
 POSITION_DURATION = 10.0  # s
 ATTITUDE_DURATION = 5.0  # s
@@ -56,14 +58,14 @@ REPORT_SEED = 0
 # Table II as printed: three numbers under four headings (k^p, k^d, percent error, settling).
 PAPER_TABLE_II = {"x": (30, 5, 1), "y": (30, 1, 3), "z": (35, 2, 1)}
 PAPER_KP = {"x": 30.0, "y": 30.0, "z": 35.0}
-VARIED = {"SIM_MASS_SCALE": 1.3, "SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM_IZZ_SCALE": 1.2}
+VARIED = PLANTS["mass +30 %, inertia +20 %"]
 COMPENSATE = {"x": {"COMP_XY": 1}, "y": {"COMP_XY": 1}, "z": {"COMP_Z": 1}}
-VARIED_LIGHT = {**VARIED, "SIM_IXX_SCALE": 0.8, "SIM_IYY_SCALE": 0.8, "SIM_IZZ_SCALE": 0.8}
+VARIED_LIGHT = PLANTS["mass +30 %, inertia -20 %"]
 MILD = {"DIST_MAG": 50.0, **VARIED}
 MILD_BANDWIDTH = {"COMP_XY_F": 80.0, "COMP_Z_F": 80.0}  # at 50 mg the rotors can follow
 ATTITUDE_FIRST = {"MIX_PRIORITY": 1}
 F15 = {"COMP_XY_F": 15.0}  # with ATTITUDE_FIRST, the best found for x and y at 250 mg
-# Issue 6's target over many disturbance seeds: (name, axes, what both loops fly, the
+# The compensator's target over many disturbance seeds: (name, axes, what both loops fly, the
 # compensator's settings beyond COMPENSATE). One seed can mislead: seed 0 flatters x and y
 # (2x where the median is 1.2x).
 SEED_CONDITIONS = [
@@ -114,11 +116,15 @@ def _gains(axis: str, params: ParameterSet) -> tuple[float, float]:
     return float(params[kp]), float(params[kd])
 
 
-def _fly(axis: str, values: dict[str, float], duration: float, backend: str) -> StepResult:
-    return fly_step(axis, 1.0, duration, ParameterSet(values), backend=backend)
+def _fly(
+    axis: str, values: dict[str, float], duration: float, backend: str, airframe: Airframe
+) -> StepResult:
+    return fly_step(axis, 1.0, duration, ParameterSet(values), airframe, backend=backend)
 
 
-def retune(axis: str, base: dict[str, float], backend: str, progress: Progress) -> tuple:
+def retune(
+    axis: str, base: dict[str, float], backend: str, progress: Progress, airframe: Airframe
+) -> tuple:
     """Best (k^p, k^d) of the grid by mean steady RMS error over the search seeds."""
     kp_name, kd_name = GAIN_NAMES[axis]
     best = None
@@ -126,7 +132,8 @@ def retune(axis: str, base: dict[str, float], backend: str, progress: Progress) 
         scores = []
         for seed in SEARCH_SEEDS:
             v = {**base, **PAPER_DISTURBANCE, "DIST_SEED": seed, kp_name: kp, kd_name: kd}
-            scores.append(_fly(axis, v, POSITION_DURATION, backend).metrics.steady_rms_error)
+            r = _fly(axis, v, POSITION_DURATION, backend, airframe)
+            scores.append(r.metrics.steady_rms_error)
         progress.advance(f"{axis} kp={kp:g} kd={kd:g}")
         score = sum(scores) / len(scores)
         if best is None or score < best[0]:
@@ -135,9 +142,15 @@ def retune(axis: str, base: dict[str, float], backend: str, progress: Progress) 
 
 
 def run_study(
-    base: dict[str, float] | None = None, backend: str = "python", show_progress: bool = True
+    base: dict[str, float] | None = None,
+    backend: str = "python",
+    show_progress: bool = True,
+    airframe: Airframe | None = None,
 ) -> list[Row]:
+    """The study's rows on ``airframe`` (default: Luukkonen 2011), the parameters ``base``
+    over the defaults."""
     base = dict(base or {})
+    af = airframe or Airframe()
     n_grid = sum(len(a) * len(b) for a, b in GRID.values())
     progress = Progress(6 + 3 + n_grid + 6 + 15, "reproduce")
     progress.enabled = progress.enabled and show_progress
@@ -145,21 +158,22 @@ def run_study(
     rows: list[Row] = []
     for axis in ("x", "y", "z", "roll", "pitch", "yaw"):
         dur = POSITION_DURATION if axis in POSITION_AXES else ATTITUDE_DURATION
-        rows.append(Row("nominal", axis, *_gains(axis, nominal), _fly(axis, base, dur, backend)))
+        r = _fly(axis, base, dur, backend, af)
+        rows.append(Row("nominal", axis, *_gains(axis, nominal), r))
         progress.advance(f"nominal {axis}")
     disturbed = {**base, **PAPER_DISTURBANCE, "DIST_SEED": REPORT_SEED}
     for axis in POSITION_AXES:
-        r = _fly(axis, disturbed, POSITION_DURATION, backend)
+        r = _fly(axis, disturbed, POSITION_DURATION, backend, af)
         rows.append(Row("disturbed", axis, *_gains(axis, nominal), r))
         progress.advance(f"disturbed {axis}")
     for axis in POSITION_AXES:
-        kp, kd = retune(axis, base, backend, progress)
+        kp, kd = retune(axis, base, backend, progress, af)
         kp_name, kd_name = GAIN_NAMES[axis]
-        r = _fly(axis, {**disturbed, kp_name: kp, kd_name: kd}, POSITION_DURATION, backend)
+        r = _fly(axis, {**disturbed, kp_name: kp, kd_name: kd}, POSITION_DURATION, backend, af)
         rows.append(Row("retuned", axis, kp, kd, r))
         progress.advance(f"retuned {axis}")
         pk = PAPER_KP[axis]
-        r = _fly(axis, {**disturbed, kp_name: pk, kd_name: kd}, POSITION_DURATION, backend)
+        r = _fly(axis, {**disturbed, kp_name: pk, kd_name: kd}, POSITION_DURATION, backend, af)
         rows.append(Row("paper_kp", axis, pk, kd, r))
         progress.advance(f"paper k^p {axis}")
     g = _gains
@@ -173,7 +187,7 @@ def run_study(
             ("mild", mild),
             ("comp_mild", {**mild, **comp, **MILD_BANDWIDTH}),
         ):
-            r = _fly(axis, values, POSITION_DURATION, backend)
+            r = _fly(axis, values, POSITION_DURATION, backend, af)
             rows.append(Row(case, axis, *g(axis, nominal), r))
             progress.advance(f"{case} {axis}")
     return rows
@@ -183,7 +197,7 @@ def write_outputs(rows: list[Row], out: Path, seeds: str | None = None) -> list[
     """Figures as PNG, metrics as CSV and Markdown, and ``seeds`` (the Markdown of
     ``seed_markdown`` and ``bound_markdown``) as ``compensator_seeds.md`` when given; returns
     the paths written."""
-    from tools.plotting import plot_steps
+    from quad_sitl.tools.plotting import plot_steps
 
     out.mkdir(parents=True, exist_ok=True)
     by = {(r.case, r.axis): r.result for r in rows}
@@ -216,7 +230,7 @@ def write_outputs(rows: list[Row], out: Path, seeds: str | None = None) -> list[
     paths = []
     for name, case, axes, title in figs:
         paths.append(plot_steps([by[(case, a)] for a in axes], out / name, title))
-    from tools.plotting import plot_compare
+    from quad_sitl.tools.plotting import plot_compare
 
     pairs = [(by[("varied", a)], by[("comp_varied", a)]) for a in POSITION_AXES]
     paths.append(
@@ -248,14 +262,14 @@ def seed_rows(
     conditions=SEED_CONDITIONS,
     axes=POSITION_AXES,
     base: dict[str, float] | None = None,
+    airframe: Airframe | None = None,
 ) -> list[dict[str, object]]:
-    """Issue 6's target over ``seeds`` disturbance seeds (0 to seeds-1): per axis and
+    """The compensator's target over ``seeds`` disturbance seeds (0 to seeds-1): per axis and
     condition, the PD's and the compensated loop's median RMS error over the second half, the
     least and the median of their ratio, and in how many seeds the compensated step settles
     later (or never, where the PD settles). Flown on the batch stepper."""
     import numpy as np
-
-    from autopilot.batch import fly_steps
+    from quad_sitl.autopilot.batch import fly_steps
 
     out = []
     for name, cond_axes, setup, extra in conditions:
@@ -264,8 +278,8 @@ def seed_rows(
                 {**(base or {}), **PAPER_DISTURBANCE, **setup, "DIST_SEED": s} for s in range(seeds)
             ]
             comp = [{**p, **COMPENSATE[axis], **extra} for p in plain]
-            a = fly_steps(axis, 1.0, POSITION_DURATION, plain)
-            b = fly_steps(axis, 1.0, POSITION_DURATION, comp)
+            a = fly_steps(axis, 1.0, POSITION_DURATION, plain, airframe)
+            b = fly_steps(axis, 1.0, POSITION_DURATION, comp, airframe)
             ratio = a["steady_rms_error"] / b["steady_rms_error"]
             sa, sb = a["settling_time_s"], b["settling_time_s"]
             later = ~np.isnan(sa) & (np.isnan(sb) | (sb > sa))
@@ -295,7 +309,7 @@ def seed_markdown(rows: list[dict[str, object]]) -> str:
             f"{r['settles_later']}/{r['seeds']} |"
         )
     note = (
-        "\nIssue 6's target over disturbance seeds 0 to "
+        "\nThe compensator's target over disturbance seeds 0 to "
         f"{rows[0]['seeds'] - 1 if rows else 0}: RMS error over the second half of a 10 s unit "
         "step, PD (Table I) against the compensator on the stepped loop; the target is a "
         "ratio of at least 5 with no seed settling later. `attitude first, f 15`: "
@@ -308,14 +322,15 @@ def bound_markdown(
     rows: list[dict[str, object]],
     base: dict[str, float] | None = None,
     conditions=SEED_CONDITIONS,
+    airframe: Airframe | None = None,
 ) -> str:
     """What any controller could do on x and y (``autopilot.authority.long_run_bound``) beside
-    what issue 6's target asks of it, a fifth of the PD's median RMS, for each ``seed_rows``
+    what the compensator's 5x target asks of it, a fifth of the PD's median RMS, for each
+    ``seed_rows``
     row flown at the paper's disturbance. The plant, the disturbance and the mixer's reading
     of the collective come from the row's condition in ``conditions`` over ``base``."""
-    from autopilot.authority import long_run_bound, tilt_limit
-    from autopilot.simulation import plant_airframe
-    from sitl.airframe import Airframe
+    from quad_sitl.autopilot.authority import long_run_bound, tilt_limit
+    from quad_sitl.autopilot.simulation import plant_airframe
 
     setups = {name: setup for name, _, setup, _ in conditions}
     lines = [
@@ -331,7 +346,7 @@ def bound_markdown(
         p = ParameterSet({**(base or {}), **PAPER_DISTURBANCE, **setup})
         reading = "full range" if p["MIX_PRIORITY"] else "z first"
         peak = p["DIST_MAG"] * 1e-3  # mg -> rad of equivalent tilt (sitl/disturbance.py)
-        alpha = tilt_limit(plant_airframe(p, Airframe()), str(r["axis"]), reading, peak)
+        alpha = tilt_limit(plant_airframe(p, airframe or Airframe()), str(r["axis"]), reading, peak)
         key = (alpha, peak, p["DIST_RATE_HZ"])
         if key not in least:
             least[key] = long_run_bound(alpha, peak, p["DIST_RATE_HZ"], dt=2e-3)

@@ -40,12 +40,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from tools.progress import Progress
-from tools.sweep_config import METRICS, RECOVERY_INPUTS, SweepConfig
+from quad_sitl.sitl.dynamics import MODEL_TILT_MAX
+from quad_sitl.sitl.errors import InputError
+from quad_sitl.tools.progress import Progress
+from quad_sitl.tools.sweep_config import METRICS, RECOVERY_INPUTS, SweepConfig
 
 RECORD_EVERY = 5  # ticks between samples of the stepped axis (200 Hz at the default rate)
-TILT_LIMIT = 1.5  # rad
+TILT_LIMIT = MODEL_TILT_MAX  # rad
 RUNAWAY = 10.0  # step amplitudes
 AXIS_COLUMN = {"x": 0, "y": 1, "z": 2}
 HOLD_S = 2.0  # s a recover flight must stay converged at its end
@@ -73,10 +74,10 @@ def run_chunk(task: dict) -> dict[str, list]:
 
 def prepare_chunk(task: dict) -> tuple[dict, object]:
     """The packed batch of a task (Python work: parameters, disturbance tables)."""
-    from autopilot.batch import BatchSimulation, Case
-    from autopilot.cascade import Reference
-    from autopilot.experiment import hover_state
-    from autopilot.params import ParameterSet
+    from quad_sitl.autopilot.batch import BatchSimulation, Case
+    from quad_sitl.autopilot.cascade import Reference
+    from quad_sitl.autopilot.experiment import hover_state
+    from quad_sitl.autopilot.params import ParameterSet
 
     inputs = task["inputs"]
     n = len(next(iter(inputs.values()))) if inputs else 0
@@ -110,9 +111,8 @@ def recovery_state(values: dict) -> tuple[float, ...]:
 def fly_chunk(prepared: tuple[dict, object]) -> dict[str, list]:
     """Fly a prepared batch (compiled, all cores, without the GIL) and score every flight."""
     import numba
-
-    from autopilot.batch import RATES
-    from autopilot.metrics import step_metrics_batch
+    from quad_sitl.autopilot.batch import RATES
+    from quad_sitl.autopilot.metrics import step_metrics_batch
 
     task, batch = prepared
     if task.get("threads"):
@@ -140,10 +140,10 @@ def fly_chunk(prepared: tuple[dict, object]) -> dict[str, list]:
 
 
 def _score_recovery(task: dict, batch) -> dict[str, list]:
-    from autopilot.gains import Gains, Limits
-    from autopilot.params import ParameterSet
-    from autopilot.recovery import bound_from_state
-    from sitl.airframe import Airframe
+    from quad_sitl.autopilot.gains import Gains, Limits
+    from quad_sitl.autopilot.params import ParameterSet
+    from quad_sitl.autopilot.recovery import bound_from_state
+    from quad_sitl.sitl.airframe import Airframe
 
     duration = task["duration"]
     starts = batch.states.copy()
@@ -204,7 +204,7 @@ class Rows:
                 )
             meta = json.loads(self.meta.read_text())
             if meta.get("digest") != digest:
-                raise ValueError(
+                raise InputError(
                     f"{self.path} was made by a different campaign (digest "
                     f"{meta.get('digest')}, this one {digest}): resume refused"
                 )
@@ -368,14 +368,14 @@ class _Cluster:
         try:
             from distributed import Client, LocalCluster
         except ImportError:
-            raise RuntimeError(
+            raise InputError(
                 "--scheduler needs Dask distributed: pip install 'quad-sitl[cluster]'"
             ) from None
         self.cluster = None
         if scheduler.startswith("local:"):
             n = scheduler.split(":", 1)[1]
             if not (n.isdigit() and 1 <= int(n) <= 256):
-                raise ValueError(f"--scheduler local:N needs N in [1, 256], got {n!r}")
+                raise InputError(f"--scheduler local:N needs N in [1, 256], got {n!r}")
             self.cluster = LocalCluster(
                 n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None
             )
@@ -386,7 +386,7 @@ class _Cluster:
             except (OSError, TimeoutError) as e:
                 raise OSError(f"no Dask scheduler answers at {scheduler}: {e}") from None
         else:
-            raise ValueError(f"--scheduler takes tcp://HOST:PORT or local:N, got {scheduler!r}")
+            raise InputError(f"--scheduler takes tcp://HOST:PORT or local:N, got {scheduler!r}")
 
     def close(self) -> None:
         self.client.close()

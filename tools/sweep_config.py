@@ -25,7 +25,7 @@
     map = ["POS_X_KP", "POS_X_KD"]
     metric = "steady_rms_error"
 
-A ``recover`` campaign flies, instead of a step, the recovery of issue 18: the vehicle at 10 m
+A ``recover`` campaign flies, instead of a step, a recovery (docs/recovery.md): the vehicle at 10 m
 moving at ``speed`` [m/s] toward ``course`` [rad from north, NWU], tilted by ``tilt`` [rad]
 toward it, facing ``heading_error`` [rad] off north, when it is told to hold where it is facing
 north (the shaper starts from its motion, as every entry into position control does). Those
@@ -56,9 +56,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-
-from autopilot.metrics import METRIC_NAMES
-from autopilot.params import SPECS, ParameterError, ParameterSet
+from quad_sitl.autopilot.metrics import METRIC_NAMES
+from quad_sitl.autopilot.params import INT_ENCODABLE, SPECS, ParameterError, ParameterSet
+from quad_sitl.sitl.errors import InputError
 
 AXES = ("x", "y", "z")
 SCENARIOS = ("step", "recover")
@@ -87,7 +87,7 @@ BLOCK = 4096  # samples per seeded block of a distribution's stream
 COUPLED = {"SIM_RATE_HZ", "ATT_RATE_HZ", "POS_RATE_HZ", "THR_MIN", "THR_MAX"}
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A campaign file that cannot be flown, with the reason."""
 
 
@@ -185,7 +185,7 @@ class SweepConfig:
                 out[name] = values
         if "DIST_SEED" not in out and "DIST_SEED" in self.input_names:
             # The random disturbance needs a seed per flight, else all share one sequence.
-            seeds = Distribution(("DIST_SEED",), "integers", (0, 2**31 - 1))
+            seeds = Distribution(("DIST_SEED",), "integers", (0, INT_ENCODABLE))
             out["DIST_SEED"] = seeds.draw(self.seed, start, stop)
         for name, spec in SPECS.items():
             if name in out and spec.kind is int:

@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from tools.plotting import _pyplot
-from tools.sweep_config import SweepConfig
+from quad_sitl.tools.plotting import _pyplot
+from quad_sitl.tools.sweep_config import SweepConfig
 
 LABELS = {
     "percent_error": "final error [%]",

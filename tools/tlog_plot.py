@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mavlink_io.frames import euler_from_quaternion
+from quad_sitl.mavlink_io.frames import euler_from_quaternion
+from quad_sitl.sitl.errors import InputError
 
 AXES = (
     ("north", "m"),
@@ -26,7 +27,7 @@ def read_tlog(path: str | Path) -> dict[str, list[tuple[float, float]]]:
 
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"log file {path} does not exist")
+        raise InputError(f"log file {path} does not exist")
     conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     out: dict[str, list[tuple[float, float]]] = {}
 
@@ -52,12 +53,12 @@ def read_tlog(path: str | Path) -> dict[str, list[tuple[float, float]]]:
             r, p, _ = euler_from_quaternion(m.q)
             add("roll_ref", t, r), add("pitch_ref", t, p)
     if not out:
-        raise ValueError(f"{path} holds no position or attitude messages")
+        raise InputError(f"{path} holds no position or attitude messages")
     return out
 
 
 def plot_tlog(path: str | Path, out: str | Path | None = None) -> Path:
-    from tools.plotting import _pyplot
+    from quad_sitl.tools.plotting import _pyplot
 
     data = read_tlog(path)
     plt = _pyplot()

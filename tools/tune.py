@@ -19,15 +19,17 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from autopilot.cascade import Reference
-from autopilot.experiment import hover_state
-from autopilot.gains import Gains, Limits
-from autopilot.linear import cascade_poles
-from autopilot.metrics import StepMetrics, step_metrics
-from autopilot.params import SPECS, ParameterSet, format_param_file
-from sitl.airframe import Airframe
-from tools.progress import Progress
+from quad_sitl.autopilot.cascade import Reference
+from quad_sitl.autopilot.experiment import hover_state
+from quad_sitl.autopilot.gains import Gains, Limits
+from quad_sitl.autopilot.linear import cascade_poles
+from quad_sitl.autopilot.metrics import StepMetrics, step_metrics
+from quad_sitl.autopilot.params import SPECS, ParameterSet, format_param_file
+from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.dynamics import MODEL_TILT_MAX
+from quad_sitl.sitl.errors import InputError
+from quad_sitl.tools.progress import Progress
+from quad_sitl.tools.study import PAPER_TABLE_II
 
 GAINS = {"x": ("POS_X_KP", "POS_X_KD"), "y": ("POS_Y_KP", "POS_Y_KD"),
          "z": ("POS_Z_KP", "POS_Z_KD")}  # fmt: skip
@@ -38,7 +40,6 @@ VARIATIONS = [
     {"SIM_IXX_SCALE": 0.8, "SIM_IYY_SCALE": 0.8, "SIM_IZZ_SCALE": 0.8},
     {"SIM_IXX_SCALE": 1.2, "SIM_IYY_SCALE": 1.2, "SIM_IZZ_SCALE": 1.2},
 ]
-PAPER_TABLE_II = {"x": (30, 5, 1), "y": (30, 1, 3), "z": (35, 2, 1)}
 DURATION = 8.0  # s per case
 RECORD_EVERY = 10  # ticks
 
@@ -64,9 +65,12 @@ def _cases(axis: str, base: dict, seeds: int) -> list[dict]:
     return out
 
 
-def _fly(axis: str, cases: list[dict], kp: float, kd: float) -> list[StepMetrics | None]:
-    """Metrics of every case for these gains, or None for a case that diverged."""
-    from autopilot.batch import BatchSimulation, Case
+def _fly(
+    axis: str, cases: list[dict], kp: float, kd: float, airframe: Airframe
+) -> list[StepMetrics | None]:
+    """Metrics of every case for these gains on ``airframe``, or None for a case that
+    diverged."""
+    from quad_sitl.autopilot.batch import BatchSimulation, Case
 
     kp_name, kd_name = GAINS[axis]
     i = AXIS_INDEX[axis]
@@ -75,13 +79,14 @@ def _fly(axis: str, cases: list[dict], kp: float, kd: float) -> list[StepMetrics
     batch = BatchSimulation(
         [Case(ParameterSet({**c, kp_name: kp, kd_name: kd}), hover_state(), ref) for c in cases],
         DURATION,
+        airframe,
     )
     rec = batch.run(DURATION, record_every=RECORD_EVERY)
-    t = np.arange(rec.shape[0]) * RECORD_EVERY * 1e-3
+    t = np.arange(rec.shape[0]) * RECORD_EVERY * batch.dt  # SIM_RATE_HZ sets the step
     out = []
     for j in range(len(cases)):
         y = rec[:, j, i]
-        if not np.all(np.isfinite(rec[:, j])) or np.max(np.abs(rec[:, j, 3:5])) > 1.5:
+        if not np.all(np.isfinite(rec[:, j])) or np.max(np.abs(rec[:, j, 3:5])) > MODEL_TILT_MAX:
             out.append(None)
         else:
             out.append(step_metrics(t, y, 1.0, y0=float(y[0])))
@@ -116,14 +121,15 @@ def tune(
     seeds: int = 2,
     max_evaluations: int = 60,
     show_progress: bool = True,
+    airframe: Airframe | None = None,
 ) -> TuneResult:
     from scipy.optimize import minimize
 
     if axis not in GAINS:
-        raise ValueError(f"tune works on the position axes {', '.join(GAINS)}, not {axis!r}")
+        raise InputError(f"tune works on the position axes {', '.join(GAINS)}, not {axis!r}")
     if not (math.isfinite(settling) and settling > 0 and math.isfinite(overshoot)
             and overshoot >= 0):  # fmt: skip
-        raise ValueError("--settling must be positive and --overshoot non-negative")
+        raise InputError("--settling must be positive and --overshoot non-negative")
     base = dict(base or {})
     cases = _cases(axis, base, seeds)
     kp_name, kd_name = GAINS[axis]
@@ -134,7 +140,7 @@ def tune(
     progress = Progress(max_evaluations, f"tune {axis}")
     progress.enabled = progress.enabled and show_progress
     evals = [0]
-    nominal = Airframe()
+    nominal = airframe or Airframe()
 
     def objective(v):
         v = np.clip(v, lo, hi)
@@ -145,7 +151,7 @@ def tune(
         if not all(a.stable for a in cascade_poles(Gains.from_params(p), Limits.from_params(p),
                                                    nominal).values()):  # fmt: skip
             return 1e3
-        return _cost(_fly(axis, cases, kp, kd), settling, overshoot)
+        return _cost(_fly(axis, cases, kp, kd, nominal), settling, overshoot)
 
     res = minimize(
         objective,
@@ -160,7 +166,7 @@ def tune(
     )
     v = np.clip(res.x, lo, hi)
     kp, kd = float(np.exp(v[0])), float(np.exp(v[1]))
-    metrics = _fly(axis, cases, kp, kd)
+    metrics = _fly(axis, cases, kp, kd, nominal)
     finite = [m for m in metrics if m is not None]
     met = len(finite) == len(metrics) and all(_meets(m, settling, overshoot) for m in finite)
     return TuneResult(axis, kp, kd, _worst(finite) if finite else None, float(res.fun),

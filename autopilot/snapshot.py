@@ -1,0 +1,31 @@
+"""What a vehicle shows the outside: one read-only record of its state at an instant.
+
+The wire layer (``mavlink_io``) builds every message from a ``Snapshot`` and never reaches
+into the simulation's plant or cascade, so it does not depend on how the vehicle is stepped
+(the readable Python loop, or the compiled kernel). All quantities are in the paper's frame
+(NWU, z up, Z-Y-X Euler angles); ``mavlink_io.frames`` converts them to MAVLink's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    t: float  # s, simulated time
+    state: tuple[float, ...]  # (12,) sitl.dynamics.STATE_NAMES order, SI units
+    omega: tuple[float, ...]  # (4,) rad/s, rotor speeds after the plant's clipping
+    omega_max: float  # rad/s, the plant's rotor speed limit
+    max_thrust: float  # N, the plant's thrust with every rotor at omega_max
+    mode: object  # autopilot.flight.Mode
+    armed: bool
+    flying: bool  # a takeoff was commanded and no landing has completed since
+    landed_state: object  # autopilot.flight.LandedState
+    failsafe: bool  # a failsafe action is running
+    target_phi: float  # rad, the attitude loop's references at the last position tick
+    target_theta: float  # rad
+    target_psi: float  # rad
+    target_thrust: float  # N, collective thrust asked of the mixer
+    position_target: tuple[float, float, float]  # m, the shaped reference the loop tracks
+    velocity_target: tuple[float, float, float]  # m/s, its velocity

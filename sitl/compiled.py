@@ -1,0 +1,31 @@
+"""Whether the compiled backends can run here: numba is an optional extra.
+
+The readable Python path flies everything: the vehicle, ``step`` and the paper's study. The
+compiled plant step (``sitl/fast.py``) and the batch stepper (``autopilot/batch.py``) need
+numba, which ``pip install 'quad-sitl[fast]'`` adds: 208 MB installed with llvmlite (measured
+on this project's CI image, against 251 MB for numpy, scipy and pymavlink together) and half
+a second to import, and it lags new CPython releases by months, so it does not hold up the
+install of everything else.
+"""
+
+from __future__ import annotations
+
+from quad_sitl.sitl.errors import InputError
+
+INSTALL_HINT = "pip install 'quad-sitl[fast]'"
+
+
+def numba_available() -> bool:
+    """Whether numba imports here (it costs half a second the first time: ask only where the
+    compiled path is about to be used)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def require_numba(what: str) -> None:
+    """Raise ``InputError`` saying that ``what`` needs numba, and how to get it."""
+    if not numba_available():
+        raise InputError(f"{what} needs the compiled backend (numba): {INSTALL_HINT}")

@@ -29,11 +29,13 @@ def attitude_pd(
     thetad_r: float,
     g: Gains,
     lim: Limits,
+    psid_r: float = 0.0,
 ) -> tuple[float, float, float]:
-    """(u_phi [N], u_theta [N], u_psi [N·m]) from eq. (7)."""
+    """(u_phi [N], u_theta [N], u_psi [N·m]) from eq. (7); ``psid_r`` [rad/s] is the rate of
+    a turning heading reference (a yaw-rate command), 0 for a heading held."""
     if not lim.error_rate_d:
         phid_r = thetad_r = 0.0
     u_phi = -(g.roll_kp * (x[3] - phi_r) + g.roll_kd * (x[9] - phid_r))  # eq. (7)
     u_theta = -(g.pitch_kp * (x[4] - theta_r) + g.pitch_kd * (x[10] - thetad_r))
-    u_psi = -(g.yaw_kp * wrap_pi(x[5] - psi_r) + g.yaw_kd * x[11])
+    u_psi = -(g.yaw_kp * wrap_pi(x[5] - psi_r) + g.yaw_kd * (x[11] - psid_r))
     return u_phi, u_theta, u_psi

@@ -72,7 +72,8 @@ N_COMP = 9  # per observer: (on, b·dt, f², a11, a12, a21, a22, b1, b2)
 # (n_pos, n_att, dt), the disturbance (kind, 6 peaks, t0, rate, freq), the observers.
 PARAM_COLUMNS, N_PARAM = _columns(
     ("REF", 4), ("GAINS", 12), ("TILT_MAX", 1), ("THR_MIN", 1), ("THR_MAX", 1), ("Z_FF", 1),
-    ("Z_TILT", 1), ("ERR_RATE_D", 1), ("SHAPING", 1), ("VEL_MAX", 1), ("ACC_MAX", 1),
+    ("Z_TILT", 1), ("ERR_RATE_D", 1), ("SHAPING", 1), ("VEL_XY", 1), ("VEL_UP", 1),
+    ("VEL_DN", 1), ("ACC_MAX", 1),
     ("SHAPE_K", 1), ("SHAPE_WF", 1), ("NOMINAL", 4), ("PLANT", 9), ("RATES", 3), ("DIST", 10),
     ("COMP", 6 * N_COMP), ("MIX", 1), ("SMOOTH_TILT", 1), ("LEASH", 1),
 )  # fmt: skip
@@ -82,9 +83,10 @@ REF, GAINS, NOMINAL, PLANT, RATES, DIST, COMP = (
 TILT_MAX, THR_MIN, THR_MAX, Z_FF, Z_TILT = (
     PARAM_COLUMNS[n] for n in ("TILT_MAX", "THR_MIN", "THR_MAX", "Z_FF", "Z_TILT")
 )
-ERR_RATE_D, SHAPING, VEL_MAX, ACC_MAX, SHAPE_K, SHAPE_WF = (
-    PARAM_COLUMNS[n] for n in ("ERR_RATE_D", "SHAPING", "VEL_MAX", "ACC_MAX", "SHAPE_K", "SHAPE_WF")
+ERR_RATE_D, SHAPING, ACC_MAX, SHAPE_K, SHAPE_WF = (
+    PARAM_COLUMNS[n] for n in ("ERR_RATE_D", "SHAPING", "ACC_MAX", "SHAPE_K", "SHAPE_WF")
 )
+VEL_XY, VEL_UP, VEL_DN = (PARAM_COLUMNS[n] for n in ("VEL_XY", "VEL_UP", "VEL_DN"))
 MIX, SMOOTH_TILT, LEASH = (PARAM_COLUMNS[n] for n in ("MIX", "SMOOTH_TILT", "LEASH"))
 N_FLAGS = 5  # BatchSimulation.record's flags per vehicle
 TOLERANCES = (POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE)  # m, m/s, rad
@@ -104,6 +106,8 @@ def pack(case: Case, nominal: Airframe) -> tuple[np.ndarray, np.ndarray, Disturb
     p = case.params
     if p["SIM_MODEL"] != 0:
         raise ValueError("the batch stepper flies the nonlinear model only (SIM_MODEL 0)")
+    if p["SIM_BATT_THRUST"]:
+        raise ValueError("the batch stepper flies a full pack only (SIM_BATT_THRUST 0)")
     plant = plant_airframe(p, nominal)
     dist = Disturbance(disturbance_config(p), plant)
     cfg = dist.config
@@ -135,14 +139,15 @@ def pack(case: Case, nominal: Airframe) -> tuple[np.ndarray, np.ndarray, Disturb
     q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
     q[GAINS : GAINS + 12] = [p[n] for n in GAIN_NAMES]
     lim = Limits.from_params(p)
-    shape = ShaperLimits(lim.vel_max, lim.acc_max)
+    shape = ShaperLimits(acc_max=lim.acc_max)
     q[TILT_MAX], q[THR_MIN], q[THR_MAX] = lim.tilt_max, lim.thrust_min, lim.thrust_max
     q[Z_FF], q[Z_TILT], q[ERR_RATE_D] = (
         lim.hover_feedforward,
         lim.tilt_compensation,
         lim.error_rate_d,
     )
-    q[SHAPING], q[VEL_MAX], q[ACC_MAX] = lim.shaping, shape.vel_max, shape.acc_max
+    q[SHAPING], q[ACC_MAX] = lim.shaping, shape.acc_max
+    q[VEL_XY], q[VEL_UP], q[VEL_DN] = lim.vel_xy, lim.vel_up, lim.vel_dn
     q[SHAPE_K], q[SHAPE_WF] = shape.k, shape.w_f
     q[NOMINAL : NOMINAL + 4] = (nominal.mass, nominal.k_f, nominal.k_tau, nominal.omega_max)
     q[PLANT : PLANT + 9] = (  # sitl.fast.airframe_vector's order, then omega_max
@@ -383,7 +388,7 @@ def _clip(v, lo, hi):
 
 
 @numba.njit(cache=True)
-def _shaper_update(s, j, target, dt, vel_max, acc_max, k, w_f):
+def _shaper_update(s, j, target, dt, vel_up, vel_dn, acc_max, k, w_f):
     """shaping.AxisShaper.update on shaper j of state row s."""
     b = SHAPER + 5 * j
     d = target - s[b + 3]
@@ -392,7 +397,7 @@ def _shaper_update(s, j, target, dt, vel_max, acc_max, k, w_f):
         v_t = k * d
     else:
         v_t = math.copysign(math.sqrt(2.0 * acc_max * (abs(d) - 0.5 * linear)), d)
-    v_t = min(max(v_t, -vel_max), vel_max)
+    v_t = min(max(v_t, -vel_dn), vel_up)
     a_s = min(max((v_t - s[b + 4]) / dt, -acc_max), acc_max)
     s[b + 4] += a_s * dt
     s[b + 3] += s[b + 4] * dt
@@ -425,9 +430,8 @@ def _position(s, p, t):
     if p[SHAPING]:  # shaping
         if dt > 0.0:
             for j in (2, 0, 1):  # z first, as the reference does
-                _shaper_update(
-                    s, j, p[REF + j], dt, p[VEL_MAX], p[ACC_MAX], p[SHAPE_K], p[SHAPE_WF]
-                )
+                up, dn = (p[VEL_UP], p[VEL_DN]) if j == 2 else (p[VEL_XY], p[VEL_XY])
+                _shaper_update(s, j, p[REF + j], dt, up, dn, p[ACC_MAX], p[SHAPE_K], p[SHAPE_WF])
     else:
         for j in range(3):
             b = SHAPER + 5 * j

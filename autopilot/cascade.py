@@ -7,9 +7,11 @@ call. The controller knows only the *nominal* airframe, never the plant's scaled
 
 from __future__ import annotations
 
+import enum
+import math
 from dataclasses import dataclass
 
-from quad_sitl.autopilot.attitude import attitude_pd
+from quad_sitl.autopilot.attitude import attitude_pd, wrap_pi
 from quad_sitl.autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from quad_sitl.autopilot.gains import Gains, Limits
 from quad_sitl.autopilot.mixer import mix
@@ -24,22 +26,58 @@ from quad_sitl.sitl.airframe import Airframe
 from quad_sitl.sitl.dynamics import MODEL_TILT_MAX, rotor_inputs
 
 
+class XY(enum.IntEnum):
+    """What the horizontal loop tracks."""
+
+    POSITION = 0  # a target position (moving at vx, vy when those are set: a feed-forward)
+    VELOCITY = 1  # a velocity command; the position follows
+    ATTITUDE = 2  # released: phi and theta are the attitude references (the paper's steps)
+
+
+class Z(enum.IntEnum):
+    """What the vertical loop tracks."""
+
+    POSITION = 0  # a target height (moving at vz: a feed-forward)
+    VELOCITY = 1  # a climb-rate command
+    THRUST = 2  # released: ``thrust`` is the collective (STABILIZE's throttle)
+
+
+class Yaw(enum.IntEnum):
+    ANGLE = 0  # psi is the heading to hold
+    RATE = 1  # psi_rate is the yaw rate; the heading reference follows from where it is
+
+
 @dataclass
 class Reference:
-    """What the controllers track, in the paper's NWU frame.
+    """What the controllers track, in the paper's NWU frame, and how.
 
-    With ``horizontal`` False the horizontal position loop is released and ``phi``/``theta``
-    are the attitude references (the paper's attitude steps); altitude and yaw are still held.
-    Position steps go through the shaper of ``shaping.py`` unless it is turned off.
+    The modes (autopilot/mode_*.py) set it; the cascade reads it at every position tick.
+    Position and velocity targets go through the shaper of ``shaping.py`` unless it is turned
+    off, with the limits ``limits_xy`` and ``limits_z`` when a mode sets its own (LOITER's
+    speed, LAND's descent), else the cascade's (WPNAV_SPEED, WPNAV_SPEED_UP/DN, POS_ACC_MAX).
     """
 
     x: float = 0.0  # m, north
     y: float = 0.0  # m, west
     z: float = 0.0  # m, up
     psi: float = 0.0  # rad
-    phi: float = 0.0  # rad, used when horizontal is False
-    theta: float = 0.0  # rad, used when horizontal is False
-    horizontal: bool = True
+    phi: float = 0.0  # rad, with xy ATTITUDE
+    theta: float = 0.0  # rad, with xy ATTITUDE
+    vx: float = 0.0  # m/s: the command with xy VELOCITY, the target's motion with POSITION
+    vy: float = 0.0  # m/s
+    vz: float = 0.0  # m/s, up
+    thrust: float = 0.0  # N, the collective with z THRUST
+    psi_rate: float = 0.0  # rad/s, with yaw RATE
+    xy: XY = XY.POSITION
+    z_mode: Z = Z.POSITION
+    yaw: Yaw = Yaw.ANGLE
+    limits_xy: ShaperLimits | None = None
+    limits_z: ShaperLimits | None = None
+
+    @property
+    def positional(self) -> bool:
+        """Whether the horizontal position loop is engaged (eq. 6 on x and y)."""
+        return self.xy is not XY.ATTITUDE
 
 
 @dataclass
@@ -52,6 +90,7 @@ class AttitudeTarget:
     phid_r: float = 0.0  # rad/s
     thetad_r: float = 0.0  # rad/s
     u_z: float = 0.0  # N
+    psid_r: float = 0.0  # rad/s, the yaw reference's rate (yaw RATE)
 
 
 ATTITUDE_REF_MAX = MODEL_TILT_MAX  # rad, the largest attitude step reference
@@ -66,8 +105,10 @@ class Cascade:
         self.airframe = airframe
         self.target = AttitudeTarget(u_z=airframe.hover_thrust)
         self.shapers = (AxisShaper(), AxisShaper(), AxisShaper())
-        self._shaper_limits = ShaperLimits(limits.vel_max, limits.acc_max)
+        self._shaper_key: tuple | None = None
+        self._limits_xy = self._limits_z = ShaperLimits()
         self._t_pos: float | None = None
+        self._psi_r: float | None = None  # rad, the heading reference under yaw RATE
         self.u = (0.0, 0.0, 0.0, 0.0)  # last virtual inputs (u_z, u_phi, u_theta, u_psi)
         self.pos_dt, self.att_dt = 1.0 / 250, 1.0 / 500  # s, set by the scheduler
         self._applied = (airframe.hover_thrust, 0.0, 0.0, 0.0)  # after the mixer's limits
@@ -80,9 +121,10 @@ class Cascade:
     def reset(
         self, x: float, y: float, z: float, vx: float = 0.0, vy: float = 0.0, vz: float = 0.0
     ) -> None:
-        """Start the shaped reference at a position [m] and velocity [m/s] (mode changes)."""
-        for shaper, r, v in zip(self.shapers, (x, y, z), (vx, vy, vz), strict=True):
-            shaper.reset(r, v, 0.0, self._shaper_limits)
+        """Start the shaped reference at a position [m] and velocity [m/s] at rest."""
+        lims = self.shaper_limits
+        for shaper, r, v, lim in zip(self.shapers, (x, y, z), (vx, vy, vz), lims, strict=True):
+            shaper.reset(r, v, 0.0, lim)
         self._t_pos = None
         self._observers_fresh = True
 
@@ -99,27 +141,39 @@ class Cascade:
         self._t_pos = None
         self._observers_fresh = True
 
-    def stop_here(self, x) -> tuple[float, float, float]:
-        """Brake the shaped reference from the vehicle's state; returns where it will stop."""
+    def stop_here(self, x, ref: Reference | None = None) -> tuple[float, float, float]:
+        """Brake the shaped reference from the vehicle's state; returns where it will stop,
+        under the limits ``ref`` sets (or the cascade's)."""
         self.start_from(x)
-        return tuple(s.stopping_point(self.shaper_limits) for s in self.shapers)
+        lims = self.limits_for(ref) if ref is not None else self.shaper_limits
+        return tuple(s.stopping_point(lim) for s, lim in zip(self.shapers, lims, strict=True))
 
     def _follow(self, x, horizontal: bool, vertical: bool) -> None:
-        sl = self.shaper_limits
+        lxy, _, lz = self.shaper_limits
         if horizontal:
             a_x, a_y = hover_acceleration(x)
-            self.shapers[0].reset(x[0], x[6], a_x, sl)
-            self.shapers[1].reset(x[1], x[7], a_y, sl)
+            self.shapers[0].reset(x[0], x[6], a_x, lxy)
+            self.shapers[1].reset(x[1], x[7], a_y, lxy)
         if vertical:
-            self.shapers[2].reset(x[2], x[8], 0.0, sl)
+            self.shapers[2].reset(x[2], x[8], 0.0, lz)
 
     @property
-    def shaper_limits(self) -> ShaperLimits:
-        """The shaper's limits under the current ``limits`` (POS_VEL_MAX, POS_ACC_MAX)."""
-        sl = self._shaper_limits
-        if sl.vel_max != self.limits.vel_max or sl.acc_max != self.limits.acc_max:
-            sl = self._shaper_limits = ShaperLimits(self.limits.vel_max, self.limits.acc_max)
-        return sl
+    def shaper_limits(self) -> tuple[ShaperLimits, ShaperLimits, ShaperLimits]:
+        """The shaper's limits on x, y, z under the current ``limits`` (WPNAV_SPEED,
+        WPNAV_SPEED_UP, WPNAV_SPEED_DN, POS_ACC_MAX)."""
+        lim = self.limits
+        key = (lim.vel_xy, lim.vel_up, lim.vel_dn, lim.acc_max)
+        if key != self._shaper_key:
+            self._shaper_key = key
+            self._limits_xy = ShaperLimits(lim.vel_xy, lim.vel_xy, lim.acc_max)
+            self._limits_z = ShaperLimits(lim.vel_up, lim.vel_dn, lim.acc_max)
+        return self._limits_xy, self._limits_xy, self._limits_z
+
+    def limits_for(self, ref: Reference) -> tuple[ShaperLimits, ShaperLimits, ShaperLimits]:
+        """The limits each axis's shaper flies under ``ref``."""
+        lxy, _, lz = self.shaper_limits
+        lxy = ref.limits_xy or lxy
+        return lxy, lxy, ref.limits_z or lz
 
     @property
     def shaped_reference(self) -> tuple[float, float, float]:
@@ -134,16 +188,22 @@ class Cascade:
         a_x, a_y = hover_acceleration(x)
         if lim.shaping:
             if dt > 0.0:
-                sl = self.shaper_limits
-                sz.update(ref.z, dt, sl)
-                if ref.horizontal:
-                    sx.update(ref.x, dt, sl)
-                    sy.update(ref.y, dt, sl)
+                lx, _, lz = self.limits_for(ref)
+                if ref.z_mode is Z.POSITION:
+                    sz.update(ref.z, dt, lz, ref.vz)
+                elif ref.z_mode is Z.VELOCITY:
+                    sz.update_velocity(ref.vz, dt, lz)
+                if ref.xy is XY.POSITION:
+                    sx.update(ref.x, dt, lx, ref.vx)
+                    sy.update(ref.y, dt, lx, ref.vy)
+                elif ref.xy is XY.VELOCITY:
+                    sx.update_velocity(ref.vx, dt, lx)
+                    sy.update_velocity(ref.vy, dt, lx)
         else:
             sz.reset(ref.z)
             sx.reset(ref.x)
             sy.reset(ref.y)
-        if ref.horizontal and lim.leash > 0.0:
+        if ref.positional and lim.leash > 0.0:
             # The leash (position.leash_scale): beyond it the reference is pulled toward the
             # vehicle, keeping its acceleration, so the PD's demand stays where the attitude
             # loop can follow it and the shaper brings the vehicle home.
@@ -151,9 +211,9 @@ class Cascade:
             de_x, de_y = x[6] - sx.v, x[7] - sy.v
             s = leash_scale(e_x, de_x, e_y, de_y, g, lim.leash)
             if s < 1.0:
-                sl = self.shaper_limits
-                sx.shift((1.0 - s) * e_x, (1.0 - s) * de_x, sl)
-                sy.shift((1.0 - s) * e_y, (1.0 - s) * de_y, sl)
+                lx = self.limits_for(ref)[0]
+                sx.shift((1.0 - s) * e_x, (1.0 - s) * de_x, lx)
+                sy.shift((1.0 - s) * e_y, (1.0 - s) * de_y, lx)
         q_x = q_y = q_z = dq_x = dq_y = 0.0
         if lim.comp_xy or lim.comp_z or lim.comp_att:
             obs = self._compensator()
@@ -168,7 +228,7 @@ class Cascade:
             if lim.comp_z:
                 q_z, _ = obs["z"].update(x[8], u_mean[2])  # z'' = (u + q_z)/m
             self.q_hat = (q_x, q_y, q_z, *self.q_hat[3:])
-        if ref.horizontal:
+        if ref.positional:
             phi_r, theta_r, phid_r, thetad_r = tilt_references(
                 x, a_x, a_y, sx.r, sy.r, sx.v, sy.v, sx.a, sy.a, g, lim, q_x, q_y, dq_x, dq_y
             )
@@ -179,8 +239,24 @@ class Cascade:
             m = ATTITUDE_REF_MAX
             phi_r, theta_r = min(max(ref.phi, -m), m), min(max(ref.theta, -m), m)
             phid_r = thetad_r = 0.0
-        u_z = collective_thrust(x, sz.r, sz.v, g, lim, self.airframe.mass, q_z)
-        self.target = AttitudeTarget(phi_r, theta_r, ref.psi, phid_r, thetad_r, u_z)
+        if ref.z_mode is Z.THRUST:
+            # The pilot's collective, with the tilt compensation the loop would add (ArduCopter's
+            # angle boost); the vertical shaper follows the vehicle for a seamless hand-back.
+            self._follow(x, horizontal=False, vertical=True)
+            u_z = ref.thrust
+            if lim.tilt_compensation:
+                u_z /= max(math.cos(x[3]) * math.cos(x[4]), 0.5)
+        else:
+            u_z = collective_thrust(x, sz.r, sz.v, g, lim, self.airframe.mass, q_z)
+        if ref.yaw is Yaw.RATE:
+            if self._psi_r is None:
+                self._psi_r = x[5]
+            self._psi_r = wrap_pi(self._psi_r + ref.psi_rate * dt)
+            psi_r, psid_r = self._psi_r, ref.psi_rate
+        else:
+            self._psi_r = None
+            psi_r, psid_r = ref.psi, 0.0
+        self.target = AttitudeTarget(phi_r, theta_r, psi_r, phid_r, thetad_r, u_z, psid_r)
         self._t_pos = t
         return self.target
 
@@ -194,7 +270,7 @@ class Cascade:
         phi_r = min(max(tg.phi_r + tg.phid_r * dt, -m), m)
         theta_r = min(max(tg.theta_r + tg.thetad_r * dt, -m), m)
         u_phi, u_theta, u_psi = attitude_pd(
-            x, phi_r, theta_r, tg.psi_r, tg.phid_r, tg.thetad_r, self.gains, lim
+            x, phi_r, theta_r, tg.psi_r, tg.phid_r, tg.thetad_r, self.gains, lim, tg.psid_r
         )
         if lim.comp_att:
             obs = self._compensator()

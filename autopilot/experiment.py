@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from quad_sitl.autopilot.cascade import XY
 from quad_sitl.autopilot.metrics import StepMetrics, step_metrics
 from quad_sitl.autopilot.params import ParameterSet
 from quad_sitl.autopilot.simulation import Simulation, Trajectory
@@ -75,7 +76,7 @@ def fly_step(
     elif axis == "yaw":
         ref.psi += amplitude
     else:
-        ref.horizontal = False
+        ref.xy = XY.ATTITUDE
         if axis == "roll":
             ref.phi = amplitude
         else:

@@ -54,8 +54,8 @@ class Limits:
     tilt_max: float = _d("ATT_TILT_MAX")  # rad, limit on |phi_r| and |theta_r|
     # the limit is tilt_max·tanh(r/tilt_max); False: a clamp
     smooth_tilt: bool = bool(_d("ATT_TILT_SMOOTH"))
-    thrust_min: float = _d("THR_MIN")  # fraction of maximum collective thrust
-    thrust_max: float = _d("THR_MAX")  # fraction of maximum collective thrust
+    thrust_min: float = _d("MIX_THR_MIN")  # fraction of maximum collective thrust
+    thrust_max: float = _d("MIX_THR_MAX")  # fraction of maximum collective thrust
     # mixer: move the collective to give roll and pitch room
     attitude_first: bool = bool(_d("MIX_PRIORITY"))
     hover_feedforward: bool = bool(_d("POS_Z_FF"))  # add m·g to u_z
@@ -63,7 +63,9 @@ class Limits:
     # attitude D term on d(i - r_i)/dt; False: on the measured rate only
     error_rate_d: bool = _d("ATT_D_MODE") == 0
     shaping: bool = bool(_d("POS_SHAPE"))  # shape position steps (autopilot/shaping.py)
-    vel_max: float = _d("POS_VEL_MAX")  # m/s, shaped reference speed
+    vel_xy: float = _d("WPNAV_SPEED") / 100.0  # m/s, the shaped reference's horizontal speed
+    vel_up: float = _d("WPNAV_SPEED_UP") / 100.0  # m/s, its climb
+    vel_dn: float = _d("WPNAV_SPEED_DN") / 100.0  # m/s, its descent
     acc_max: float = _d("POS_ACC_MAX")  # m/s², shaped reference acceleration
     # rad, the largest tilt demand of the position PD (position.leash_scale); 0: no leash
     leash: float = _d("POS_LEASH") * _d("ATT_TILT_MAX")
@@ -76,14 +78,16 @@ class Limits:
         return cls(
             tilt_max=p["ATT_TILT_MAX"],
             smooth_tilt=bool(p["ATT_TILT_SMOOTH"]),
-            thrust_min=p["THR_MIN"],
-            thrust_max=p["THR_MAX"],
+            thrust_min=p["MIX_THR_MIN"],
+            thrust_max=p["MIX_THR_MAX"],
             attitude_first=bool(p["MIX_PRIORITY"]),
             hover_feedforward=bool(p["POS_Z_FF"]),
             tilt_compensation=bool(p["POS_Z_TILT"]),
             error_rate_d=p["ATT_D_MODE"] == 0,
             shaping=bool(p["POS_SHAPE"]),
-            vel_max=p["POS_VEL_MAX"],
+            vel_xy=p["WPNAV_SPEED"] / 100.0,
+            vel_up=p["WPNAV_SPEED_UP"] / 100.0,
+            vel_dn=p["WPNAV_SPEED_DN"] / 100.0,
             acc_max=p["POS_ACC_MAX"],
             leash=p["POS_LEASH"] * p["ATT_TILT_MAX"],
             comp_xy=p["COMP_XY_F"] if p["COMP_XY"] else 0.0,

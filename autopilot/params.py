@@ -12,59 +12,18 @@ from __future__ import annotations
 import math
 import os
 import re
-import struct
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
+from quad_sitl.autopilot.param_spec import INT_ENCODABLE, ParamSpec, as_float32
+from quad_sitl.autopilot.param_spec import p as _p
+from quad_sitl.autopilot.params_copter import COPTER
 from quad_sitl.sitl.errors import InputError
-
-INT_ENCODABLE = 2**24  # the largest range of integers a float32 carries exactly (C-cast)
-
-
-def as_float32(value: float) -> float:
-    """``value`` rounded to the nearest float32: what a REAL32 parameter can hold. Every
-    float parameter is stored this way, so the value a ground station was shown, written
-    back, is the same value and not a change."""
-    return struct.unpack("<f", struct.pack("<f", value))[0]
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: ``kind`` is ``float`` or ``int``; values must lie in [minimum, maximum].
-
-    ``reboot``: the parameter takes effect when the vehicle reboots, not at once (ArduPilot's
-    reboot-required parameters); the loop rates are, because they set the clock.
-    """
-
-    name: str
-    default: float
-    unit: str
-    minimum: float
-    maximum: float
-    description: str
-    kind: type = float
-    reboot: bool = False
-
-    def __post_init__(self) -> None:
-        if self.kind is int and max(abs(self.minimum), abs(self.maximum)) > INT_ENCODABLE:
-            raise ValueError(f"{self.name}: integer range beyond what PARAM_VALUE carries")
-
-    def range_text(self) -> str:
-        fmt = "{:d}" if self.kind is int else "{:g}"
-        lo, hi = (int(self.minimum), int(self.maximum)) if self.kind is int else (
-            self.minimum, self.maximum)  # fmt: skip
-        return f"[{fmt.format(lo)}, {fmt.format(hi)}]" + (f" {self.unit}" if self.unit else "")
 
 
 class ParameterError(InputError):
     """A refused parameter name or value; the message is meant for the user."""
-
-
-def _p(name, default, unit, lo, hi, description, kind=float, reboot=False) -> ParamSpec:
-    value = default if kind is int else as_float32(default)
-    return ParamSpec(name, kind(value), unit, lo, hi, description, kind, reboot)
 
 
 # Table I of the paper, with the units the controllers give them (see autopilot/position.py
@@ -135,8 +94,15 @@ _SETTINGS = [
         "1: shape position steps (autopilot/shaping.py); 0: raw steps",
         int,
     ),
-    _p("POS_VEL_MAX", 2.0, "m/s", 0.05, 50, "shaped reference speed limit, per axis"),
-    _p("POS_ACC_MAX", 3.0, "m/s²", 0.05, 50, "shaped reference acceleration limit, per axis"),
+    _p(
+        "POS_ACC_MAX",
+        3.0,
+        "m/s²",
+        0.05,
+        50,
+        "the shaped reference's acceleration, per axis (its speeds are WPNAV_SPEED, "
+        "WPNAV_SPEED_UP and WPNAV_SPEED_DN); AUTO's legs take WPNAV_ACCEL if lower",
+    ),
     _p(
         "POS_LEASH",
         6.0,
@@ -155,8 +121,8 @@ _SETTINGS = [
         "attitude D term on: 0 error rate d(i - r_i)/dt, 1 measured rate only",
         int,
     ),
-    _p("THR_MIN", 0.05, "", 0.0, 0.5, "collective thrust floor, fraction of maximum thrust"),
-    _p("THR_MAX", 0.95, "", 0.3, 1.0, "collective thrust ceiling, fraction of maximum thrust"),
+    _p("MIX_THR_MIN", 0.05, "", 0.0, 0.5, "collective thrust floor, fraction of maximum thrust"),
+    _p("MIX_THR_MAX", 0.95, "", 0.3, 1.0, "collective thrust ceiling, fraction of maximum thrust"),
     _p(
         "MIX_PRIORITY",
         0,
@@ -173,10 +139,28 @@ _SETTINGS = [
     _p("COMP_Z_F", 80.0, "rad/s", 0.5, 200.0, "z observer bandwidth f"),
     _p("COMP_ATT", 0, "", 0, 1, "1: compensate the roll, pitch and yaw loops", int),
     _p("COMP_ATT_F", 60.0, "rad/s", 0.5, 500.0, "attitude observer bandwidth f"),
-    # Flight modes and failsafe (autopilot/flight.py).
-    _p("LAND_SPEED", 0.5, "m/s", 0.1, 5.0, "descent speed in LAND and at the end of RTL"),
-    _p("RTL_ALT", 15.0, "m", 1.0, 500.0, "height above home at which RTL returns"),
-    _p("FS_GCS_TIMEOUT", 5.0, "s", 0.5, 120.0, "ground-station heartbeat loss before LAND"),
+    # The battery model beyond ArduPilot SITL's SIM_BATT_VOLTAGE and SIM_BATT_CAP_AH
+    # (sitl/battery.py).
+    _p("SIM_BATT_RES", 0.01, "Ω", 0.0, 1.0, "pack internal resistance: voltage sag under load"),
+    _p(
+        "SIM_BATT_EFF",
+        0.7,
+        "",
+        0.1,
+        1.0,
+        "motor and ESC efficiency: electrical power = rotor mechanical power / this",
+    ),
+    _p(
+        "SIM_BATT_THRUST",
+        0,
+        "",
+        0,
+        1,
+        "1: the rotors' thrust ceiling falls with the pack voltage (off: the paper's study "
+        "flies a full pack)",
+        int,
+    ),
+    # Flight (autopilot/flight.py); the ArduCopter-named ones are in params_copter.py.
     _p("FS_CRASH_SPEED", 5.0, "m/s", 0.5, 100.0, "ground impact faster than this is a crash"),
     # Plant.
     _p("SIM_MODEL", 0, "", 0, 1, "plant model: 0 nonlinear eq. (1), 1 hover-linear eq. (3)", int),
@@ -204,7 +188,7 @@ _SETTINGS = [
     ),
 ]
 
-PARAMS: tuple[ParamSpec, ...] = tuple(_GAINS + _SETTINGS)
+PARAMS: tuple[ParamSpec, ...] = tuple(_GAINS + _SETTINGS + COPTER)
 GAIN_NAMES: tuple[str, ...] = tuple(p.name for p in _GAINS)
 SPECS: Mapping[str, ParamSpec] = {p.name: p for p in PARAMS}
 DISTURBANCE_KINDS = ("none", "step", "sine", "random")
@@ -310,9 +294,10 @@ def check_consistency(values: Mapping[str, float | int]) -> None:
         raise ParameterError(f"ATT_RATE_HZ {att} must divide SIM_RATE_HZ {sim}")
     if att % pos:
         raise ParameterError(f"POS_RATE_HZ {pos} must divide ATT_RATE_HZ {att}")
-    if values["THR_MIN"] >= values["THR_MAX"]:
+    if values["MIX_THR_MIN"] >= values["MIX_THR_MAX"]:
         raise ParameterError(
-            f"THR_MIN {values['THR_MIN']:g} must be below THR_MAX {values['THR_MAX']:g}"
+            f"MIX_THR_MIN {values['MIX_THR_MIN']:g} must be below MIX_THR_MAX "
+            f"{values['MIX_THR_MAX']:g}"
         )
 
 
@@ -327,10 +312,21 @@ def parse_assignments(items: Iterable[str]) -> dict[str, float | int]:
     return out
 
 
-def read_param_file(path: str | Path) -> dict[str, float | int]:
+FORMAT_LINE = "quad-sitl parameter file, format 2: ArduPilot's names and units"
+# Before format 2 the project had its own meanings for these: (new name, factor to the new unit).
+RENAMED = {"THR_MIN": ("MIX_THR_MIN", 1.0), "THR_MAX": ("MIX_THR_MAX", 1.0),
+           "POS_VEL_MAX": ("WPNAV_SPEED", 100.0)}  # m/s -> cm/s  # fmt: skip
+RESCALED = {"LAND_SPEED": 100.0, "RTL_ALT": 100.0}  # m/s -> cm/s, m -> cm
+
+
+def read_param_file(path: str | Path, warnings: list[str] | None = None) -> dict[str, float | int]:
     """Read MAVProxy's ``NAME VALUE`` format (``#`` comments, commas allowed as separators).
 
-    Raises ``ParameterError`` with the file and line number of the first bad line.
+    Raises ``ParameterError`` with the file and line number of the first bad line. Names the
+    project used before format 2 (``RENAMED``) are read under their new names and units, and
+    so are LAND_SPEED and RTL_ALT (m/s and m then, cm/s and cm as ArduPilot's now) in a file
+    quad-sitl wrote before format 2 (its header says so): each conversion is appended to
+    ``warnings``. A file from anywhere else is read in ArduPilot's units.
     """
     path = Path(path)
     try:
@@ -339,29 +335,61 @@ def read_param_file(path: str | Path) -> dict[str, float | int]:
         raise ParameterError(f"parameter file {path} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(f"parameter file {path} cannot be read: {exc}") from None
+    lines = text.splitlines()
+    ours_before_2 = any(ln.startswith("# quad-sitl") for ln in lines[:3]) and not any(
+        FORMAT_LINE in ln for ln in lines[:3]
+    )
     out: dict[str, float | int] = {}
-    for lineno, raw in enumerate(text.splitlines(), 1):
+    notes = warnings if warnings is not None else []
+    for lineno, raw in enumerate(lines, 1):
         line = raw.split("#", 1)[0].strip()
         if not line:
             continue
         parts = line.replace(",", " ").split()
         if len(parts) != 2:
             raise ParameterError(f"{path}:{lineno}: expected 'NAME VALUE', got {raw.strip()!r}")
+        name, value = parts[0].upper(), parts[1]
+        factor = None
+        if name in RENAMED:
+            new, factor = RENAMED[name]
+            notes.append(f"{path}:{lineno}: {name} is now {new}" + (
+                f", in {SPECS[new].unit}" if factor != 1.0 else ""))  # fmt: skip
+            name = new
+        elif ours_before_2 and name in RESCALED:
+            factor = RESCALED[name]
+            notes.append(f"{path}:{lineno}: {name} {value} read in the old unit, written as "
+                         f"{SPECS[name].unit} (ArduPilot's)")  # fmt: skip
         try:
-            out[spec(parts[0]).name] = coerce(parts[0], parts[1])
+            if factor is not None:
+                value = _scaled(value, factor, SPECS[name])
+            out[spec(name).name] = coerce(name, value)
         except ParameterError as exc:
-            raise ParameterError(f"{path}:{lineno}: {exc}") from None
+            hint = ""
+            if name in RESCALED and not ours_before_2:
+                hint = f" ({name} is in {SPECS[name].unit}, as ArduPilot's, since format 2)"
+            raise ParameterError(f"{path}:{lineno}: {exc}{hint}") from None
     check_consistency({**{p.name: p.default for p in PARAMS}, **out})
     return out
 
 
+def _scaled(text: str, factor: float, s: ParamSpec) -> float:
+    try:
+        value = float(text) * factor
+    except ValueError:
+        raise ParameterError(f"{s.name}: {text!r} is not a number") from None
+    return round(value) if s.kind is int else value
+
+
 def format_param_file(values: Mapping[str, float | int], header: str = "") -> str:
-    """MAVProxy ``NAME VALUE`` text, one line per parameter, with unit and range comments."""
-    lines = [f"# {line}" for line in header.splitlines()] if header else []
+    """MAVProxy ``NAME VALUE`` text, one line per parameter, with unit and range comments;
+    the first line says the format, so that a later version reads the units right."""
+    lines = [f"# {FORMAT_LINE}"]
+    lines += [f"# {line}" for line in header.splitlines()] if header else []
     for name, value in values.items():
         s = SPECS[name]
         text = format_value(s, value)
-        lines.append(f"{name:<16} {text:<12} # {s.range_text()}  {s.description}")
+        acts = "" if s.acts else "  [stored only]"
+        lines.append(f"{name:<16} {text:<12} # {s.range_text()}{acts}  {s.description}")
     return "\n".join(lines) + "\n"
 
 

@@ -12,7 +12,8 @@ oscillate (docs/recovery.md has the analysis):
 
 After that the vehicle converges to its reference by ``convergence_bound``: the time the shaper
 needs to bring its reference to rest at the target from where it started
-(``AxisShaper.arrival_bound``, from the limits POS_VEL_MAX and POS_ACC_MAX), plus the time the
+(``AxisShaper.arrival_bound``, from the limits WPNAV_SPEED, WPNAV_SPEED_UP and _DN, and
+POS_ACC_MAX), plus the time the
 linear cascade needs to close its tracking error: six time constants of its slowest pole
 (``tracking_time``), which leaves under 0.3 % of a linear error.
 """
@@ -46,8 +47,10 @@ def convergence_bound(cascade: Cascade, target: Sequence[float]) -> float:
     rest, given the cascade's shaped reference now, on the nominal airframe without
     disturbance. Call it right after an entry into position control."""
     lim = cascade.limits
-    sl = cascade.shaper_limits
-    shaper = max(s.arrival_bound(t, sl) for s, t in zip(cascade.shapers, target, strict=True))
+    shaper = max(
+        s.arrival_bound(t, sl)
+        for s, t, sl in zip(cascade.shapers, target, cascade.shaper_limits, strict=True)
+    )
     return shaper + tracking_time(cascade.gains, lim, cascade.airframe)
 
 

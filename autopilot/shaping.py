@@ -26,10 +26,18 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class ShaperLimits:
-    vel_max: float = 2.0  # m/s
+    """One axis's limits: speeds toward + and - (a climb and a descent differ:
+    WPNAV_SPEED_UP and WPNAV_SPEED_DN), acceleration, and the shaper's own constants."""
+
+    vel_up: float = 10.0  # m/s, toward +: WPNAV_SPEED horizontally, WPNAV_SPEED_UP on z
+    vel_dn: float = 10.0  # m/s, toward -: WPNAV_SPEED horizontally, WPNAV_SPEED_DN on z
     acc_max: float = 3.0  # m/s², about 0.3 g: 17° of tilt, leaving margin under the limit
     k: float = 4.0  # 1/s, gain of the final linear approach
     w_f: float = 8.0  # rad/s, natural frequency of the smoothing filter
+
+    def speed_toward(self, d: float) -> float:
+        """The speed limit [m/s] for a move of sign ``d``."""
+        return self.vel_up if d >= 0.0 else self.vel_dn
 
 
 class AxisShaper:
@@ -65,19 +73,34 @@ class AxisShaper:
         self._r_s += dr + 2.0 * dv / w
         self._v_s += dv
 
+    @property
+    def velocity_target(self) -> float:
+        """The square-root stage's velocity, m/s: where the filtered reference is heading."""
+        return self._v_s
+
     def stopping_point(self, lim: ShaperLimits) -> float:
         """Where the reference comes to rest if its target is put there now [m]."""
         return self._r_s + self._v_s * abs(self._v_s) / (2.0 * lim.acc_max)
 
-    def update(self, target: float, dt: float, lim: ShaperLimits) -> None:
-        """Advance by ``dt`` seconds toward ``target``."""
+    def update(self, target: float, dt: float, lim: ShaperLimits, v_ff: float = 0.0) -> None:
+        """Advance by ``dt`` seconds toward ``target`` [m], which moves at ``v_ff`` [m/s]
+        (a velocity feed-forward: a target carried along a path is followed without the lag
+        a square-root law alone would leave, v²/2a)."""
         d = target - self._r_s
         linear = lim.acc_max / (lim.k * lim.k)
         if abs(d) <= linear:
             v_t = lim.k * d
         else:
             v_t = math.copysign(math.sqrt(2.0 * lim.acc_max * (abs(d) - 0.5 * linear)), d)
-        v_t = min(max(v_t, -lim.vel_max), lim.vel_max)
+        self._advance(v_ff + v_t, dt, lim)
+
+    def update_velocity(self, v_cmd: float, dt: float, lim: ShaperLimits) -> None:
+        """Advance by ``dt`` seconds moving at ``v_cmd`` [m/s] (a velocity command: the
+        position follows), reached at the acceleration limit."""
+        self._advance(v_cmd, dt, lim)
+
+    def _advance(self, v_t: float, dt: float, lim: ShaperLimits) -> None:
+        v_t = min(max(v_t, -lim.vel_dn), lim.vel_up)
         a_s = min(max((v_t - self._v_s) / dt, -lim.acc_max), lim.acc_max)
         self._v_s += a_s * dt
         self._r_s += self._v_s * dt
@@ -93,16 +116,17 @@ class AxisShaper:
 
         Each term is one phase of the square-root stage, taken at its worst: braking from
         its speed at ``acc_max`` (|v|/a); travelling from the farthest point it can reach
-        (the stopping point) to the target, accelerating, cruising at ``vel_max`` and
-        braking (D/v_max + v_max/a, which also bounds the 2·sqrt(D/a) of a short move); the
+        (the stopping point) to the target, accelerating, cruising at the speed limit toward
+        it and braking (D/v + v/a, which also bounds the 2·sqrt(D/a) of a short move); the
         exponential approach at rate k from the a/k² linear zone down to ``tol``; and the
         critically damped filter's settling, 6/w_f (its residue after t is (1 + w·t)e^(-w·t),
         below 2 % at 6/w).
         """
-        a, vm = lim.acc_max, lim.vel_max
+        a = lim.acc_max
         v = self._v_s
         stop = self._r_s + v * abs(v) / (2.0 * a)
         distance = abs(target - stop)
+        vm = lim.speed_toward(target - stop)
         linear = a / (lim.k * lim.k)
         tail = math.log(max(linear, tol) / tol) / lim.k
         return abs(v) / a + distance / vm + vm / a + tail + 6.0 / lim.w_f

@@ -18,12 +18,14 @@ from quad_sitl.autopilot.cascade import Cascade, Reference
 from quad_sitl.autopilot.gains import Gains, Limits
 from quad_sitl.autopilot.params import DISTURBANCE_KINDS, ParameterSet
 from quad_sitl.sitl.airframe import Airframe
+from quad_sitl.sitl.battery import Battery, PackSpec
 from quad_sitl.sitl.disturbance import Disturbance, DisturbanceConfig
 from quad_sitl.sitl.plant import Plant
 
 MODEL_NAMES = ("nonlinear", "linear")
 REF_NAMES = ("x", "y", "z", "x_s", "y_s", "z_s", "phi_r", "theta_r", "psi_r")
 STOPPED = (0.0, 0.0, 0.0, 0.0)
+BATTERY_TICKS = 20  # the pack is stepped every 20 physics ticks (50 Hz at 1 kHz)
 
 
 def disturbance_config(p: ParameterSet) -> DisturbanceConfig:
@@ -37,6 +39,11 @@ def disturbance_config(p: ParameterSet) -> DisturbanceConfig:
         seed=p["DIST_SEED"],
         axes=p["DIST_AXES"],
     )
+
+
+def pack_spec(p: ParameterSet) -> PackSpec:
+    return PackSpec(p["SIM_BATT_VOLTAGE"], p["SIM_BATT_CAP_AH"], p["SIM_BATT_RES"],
+                    p["SIM_BATT_EFF"])  # fmt: skip
 
 
 def plant_airframe(p: ParameterSet, nominal: Airframe) -> Airframe:
@@ -97,6 +104,7 @@ class Simulation:
         self.reference = Reference(x=x0[0], y=x0[1], z=x0[2], psi=x0[5])
         self.cascade.start_from(x0)
         self._disturbance_key = None
+        self.battery = Battery(pack_spec(p))
         self._configure()
 
     @property
@@ -132,6 +140,14 @@ class Simulation:
             self.plant = Plant(airframe, model, self.rate_hz, self.plant.state, self.backend)
         self.cascade.gains = Gains.from_params(p)
         self.cascade.limits = Limits.from_params(p)
+        spec = pack_spec(p)
+        if spec != self.battery.spec:  # a new pack description, the charge drawn kept
+            used, energy = self.battery.used_ah, self.battery.energy_j
+            self.battery = Battery(spec)
+            self.battery.used_ah, self.battery.energy_j = used, energy
+        self._thrust_follows_pack = bool(p["SIM_BATT_THRUST"])
+        if not self._thrust_follows_pack:
+            self.plant.speed_limit = self.plant.airframe.omega_max
         # Rebuilt only when it changes: a random disturbance's table is its state.
         key = (disturbance_config(p), self.plant.airframe)
         if key != self._disturbance_key:
@@ -154,7 +170,17 @@ class Simulation:
             self._omega = STOPPED
         x = self.plant.step(self._omega, self.disturbance.value(t), t)
         self.tick += 1
+        if self.tick % BATTERY_TICKS == 0:
+            self._step_battery(BATTERY_TICKS * self.plant.dt)
         return x
+
+    def _step_battery(self, dt: float) -> None:
+        plant = self.plant
+        self.battery.step(plant.omega, plant.airframe.k_tau, dt)
+        if self._thrust_follows_pack:
+            # A motor's top speed follows its voltage (speed constant Kv: w = Kv·V)
+            sag = min(1.0, self.battery.voltage / self.battery.spec.voltage)
+            plant.speed_limit = plant.airframe.omega_max * sag
 
     def run(self, duration: float, record_every: int = 1) -> Trajectory:
         """Fly ``duration`` seconds with the current reference, recording every n-th tick."""

@@ -18,7 +18,7 @@ class Snapshot:
     omega: tuple[float, ...]  # (4,) rad/s, rotor speeds after the plant's clipping
     omega_max: float  # rad/s, the plant's rotor speed limit
     max_thrust: float  # N, the plant's thrust with every rotor at omega_max
-    mode: object  # autopilot.flight.Mode
+    mode: object  # autopilot.mode.Mode (ArduCopter's number)
     armed: bool
     flying: bool  # a takeoff was commanded and no landing has completed since
     landed_state: object  # autopilot.flight.LandedState
@@ -29,3 +29,10 @@ class Snapshot:
     target_thrust: float  # N, collective thrust asked of the mixer
     position_target: tuple[float, float, float]  # m, the shaped reference the loop tracks
     velocity_target: tuple[float, float, float]  # m/s, its velocity
+    battery_voltage: float  # V, as the monitor reads it (filtered)
+    battery_current: float  # A
+    battery_used_mah: float  # mAh drawn since boot
+    battery_energy_j: float  # J drawn since boot
+    battery_remaining: int  # %, of BATT_CAPACITY (or of the pack) left
+    prearm_ok: bool  # arming would pass its checks now (flight.arm_checks)
+    guided_submode: str  # in GUIDED: "hold", "takeoff", "pos", "posvel", "vel", "accel", "angle"

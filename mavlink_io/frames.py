@@ -19,9 +19,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from quad_sitl.autopilot.attitude import wrap_pi
+from quad_sitl.sitl.earth import Origin
 from quad_sitl.sitl.errors import InputError
-
-EARTH_RADIUS = 6378137.0  # m, WGS-84 equatorial
 
 
 def ned_from_nwu(x: float, y: float, z: float) -> tuple[float, float, float]:
@@ -82,22 +81,17 @@ def euler_from_quaternion(q: Sequence[float]) -> tuple[float, float, float]:
 
 
 @dataclass(frozen=True)
-class Home:
-    lat: float = -35.363262  # deg (ArduPilot SITL's default home, CMAC)
-    lon: float = 149.165237  # deg
-    alt: float = 584.0  # m above mean sea level
+class Home(Origin):
+    """The origin (``sitl.earth.Origin``) in MAVLink's NED terms."""
 
     def geodetic(self, north: float, east: float, down: float) -> tuple[float, float, float]:
-        """(lat deg, lon deg, alt m AMSL) of a NED offset from home."""
-        lat = self.lat + math.degrees(north / EARTH_RADIUS)
-        lon = self.lon + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(self.lat))))
-        return lat, lon, self.alt - down
+        """(lat deg, lon deg, alt m AMSL) of a NED offset from the origin."""
+        return self.to_global(north, -east, -down)
 
     def ned(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
-        """NED offset from home of (lat deg, lon deg, alt m AMSL)."""
-        north = math.radians(lat - self.lat) * EARTH_RADIUS
-        east = math.radians(lon - self.lon) * EARTH_RADIUS * math.cos(math.radians(self.lat))
-        return north, east, self.alt - alt
+        """NED offset from the origin of (lat deg, lon deg, alt m AMSL)."""
+        x, y, z = self.to_local(lat, lon, alt)
+        return x, -y, -z
 
 
 def parse_home(text: str) -> Home:

@@ -10,31 +10,34 @@ from __future__ import annotations
 from importlib import metadata
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from quad_sitl.autopilot.flight import Mode
+from quad_sitl.autopilot.mode import Mode
 
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1: QGroundControl makes vehicles only for this id
 AUTOPILOT = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 VEHICLE_TYPE = mavlink.MAV_TYPE_QUADROTOR
 
-# ArduCopter's numbers for the modes this vehicle has.
-COPTER_MODE_NUMBERS = {Mode.GUIDED: 4, Mode.LOITER: 5, Mode.RTL: 6, Mode.LAND: 9, Mode.BRAKE: 17}
-MODE_BY_NUMBER = {n: m for m, n in COPTER_MODE_NUMBERS.items()}
-# ArduCopter modes this vehicle does not have, named in refusals.
+# The modes this vehicle has carry ArduCopter's numbers (autopilot.mode.Mode); the ArduCopter
+# modes it does not have are named in refusals.
+MODE_BY_NUMBER = {int(m): m for m in Mode}
 OTHER_COPTER_MODES = {
-    0: "STABILIZE",
     1: "ACRO",
-    2: "ALT_HOLD",
-    3: "AUTO",
     7: "CIRCLE",
+    8: "POSITION",
     11: "DRIFT",
     13: "SPORT",
     14: "FLIP",
     15: "AUTOTUNE",
-    16: "POSHOLD",
     18: "THROW",
     19: "AVOID_ADSB",
     20: "GUIDED_NOGPS",
     21: "SMART_RTL",
+    22: "FLOWHOLD",
+    23: "FOLLOW",
+    24: "ZIGZAG",
+    25: "SYSTEMID",
+    26: "AUTOROTATE",
+    27: "AUTO_RTL",
+    28: "TURTLE",
 }
 
 # Only what the vehicle really does.
@@ -69,5 +72,5 @@ def flight_sw_version() -> int:
 
 def mode_name(number: int) -> str:
     if number in MODE_BY_NUMBER:
-        return MODE_BY_NUMBER[number].value
+        return MODE_BY_NUMBER[number].name
     return OTHER_COPTER_MODES.get(number, f"mode {number}")

@@ -142,7 +142,7 @@ class Telemetry:
             identity.VEHICLE_TYPE,
             identity.AUTOPILOT,
             base,
-            identity.COPTER_MODE_NUMBERS[v.mode],
+            int(v.mode),
             status,
         )
 

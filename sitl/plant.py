@@ -58,7 +58,11 @@ class Plant:
         if len(self.state) != N_STATES:
             raise ValueError(f"state must have {N_STATES} entries, got {len(self.state)}")
         self.omega: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)  # rad/s, after clipping
+        # rad/s: the rotors' speed limit now: omega_max, less when a sagging pack limits the
+        # motors (SIM_BATT_THRUST)
+        self.speed_limit = airframe.omega_max
         self._command: Sequence[float] | None = None
+        self._limit_used = self.speed_limit
         self._inputs = rotor_inputs(self.omega, airframe)
         self.last_impact_speed = 0.0  # m/s, vertical speed at the last touchdown
 
@@ -68,8 +72,9 @@ class Plant:
 
     def step(self, omega: Sequence[float], q: Sequence[float], t: float = 0.0) -> tuple[float, ...]:
         """Advance one step of ``dt`` from time ``t`` with rotor speeds and disturbance held."""
-        if omega != self._command:  # a new command: clip it once, not every step
-            w_max = self.airframe.omega_max
+        if omega != self._command or self.speed_limit != self._limit_used:
+            # a new command: clip it once, not every step
+            w_max = self._limit_used = self.speed_limit
             self._command = tuple(omega)  # a copy: a list changed in place is a new command
             self.omega = tuple(
                 0.0 if wi < 0.0 else w_max if wi > w_max else float(wi) for wi in omega

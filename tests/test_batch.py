@@ -86,6 +86,11 @@ def test_the_linear_model_is_refused_not_misflown():
         BatchSimulation([Case(ParameterSet({"SIM_MODEL": 1}), HOVER, Reference(z=10.0))], 1.0)
 
 
+def test_a_sagging_pack_is_refused_not_misflown():
+    with pytest.raises(ValueError, match="full pack"):
+        BatchSimulation([Case(ParameterSet({"SIM_BATT_THRUST": 1}), HOVER, Reference(z=10.0))], 1.0)
+
+
 def test_recording_equals_stepping_and_its_flags_are_the_extremes():
     cases = [Case(ParameterSet(p), HOVER, r) for p, r in CASES]
     a, b = BatchSimulation(cases, DURATION), BatchSimulation(cases, DURATION)
@@ -164,9 +169,10 @@ RANGES = {
     "POS_X_KP": (2, 30), "POS_X_KD": (0.5, 8), "POS_Y_KP": (2, 30), "POS_Y_KD": (0.5, 8),
     "POS_Z_KP": (5, 50), "POS_Z_KD": (1, 12), "ATT_ROLL_KP": (2, 20), "ATT_ROLL_KD": (0.3, 4),
     "ATT_PITCH_KP": (2, 20), "ATT_PITCH_KD": (0.3, 4), "ATT_YAW_KP": (2, 30),
-    "ATT_YAW_KD": (0.5, 5), "ATT_TILT_MAX": (0.1, 1.0), "POS_VEL_MAX": (0.5, 5),
-    "POS_ACC_MAX": (0.5, 6), "POS_LEASH": (0.0, 9.0), "THR_MIN": (0.0, 0.2),
-    "THR_MAX": (0.7, 1.0), "COMP_XY_F": (2, 40), "COMP_Z_F": (5, 150), "COMP_ATT_F": (5, 150),
+    "ATT_YAW_KD": (0.5, 5), "ATT_TILT_MAX": (0.1, 1.0), "WPNAV_SPEED": (50, 500),
+    "WPNAV_SPEED_UP": (30, 400), "WPNAV_SPEED_DN": (30, 300), "POS_ACC_MAX": (0.5, 6),
+    "POS_LEASH": (0.0, 9.0), "MIX_THR_MIN": (0.0, 0.2), "MIX_THR_MAX": (0.7, 1.0),
+    "COMP_XY_F": (2, 40), "COMP_Z_F": (5, 150), "COMP_ATT_F": (5, 150),
     "SIM_MASS_SCALE": (0.7, 1.5), "SIM_IXX_SCALE": (0.7, 1.5), "SIM_IYY_SCALE": (0.7, 1.5),
     "SIM_IZZ_SCALE": (0.7, 1.5), "SIM_ARM_SCALE": (0.8, 1.2), "DIST_MAG": (0, 400),
     "DIST_ATT_MAG": (0, 3), "DIST_RATE_HZ": (1, 50), "DIST_FREQ_HZ": (0.1, 5),
@@ -179,7 +185,8 @@ SWITCHES = {
     "DIST_SEED": (0, 16_777_215),
 }  # fmt: skip
 RATE_NAMES = {"SIM_RATE_HZ", "ATT_RATE_HZ", "POS_RATE_HZ"}
-FIXED = {"SIM_MODEL"}  # the kernel flies the nonlinear model only, and refuses the other
+# the kernel flies the nonlinear model on a full pack only, and refuses the others
+FIXED = {"SIM_MODEL", "SIM_BATT_THRUST"}
 
 
 def test_every_parameter_the_kernel_reads_is_varied_by_the_differential_test():
@@ -196,8 +203,8 @@ def parameter_sets(draw):
     for name, (lo, hi) in SWITCHES.items():
         if draw(st.booleans()):
             values[name] = draw(st.integers(lo, hi))
-    if values.get("THR_MIN", 0.05) >= values.get("THR_MAX", 0.95):
-        values.pop("THR_MIN")
+    if values.get("MIX_THR_MIN", 0.05) >= values.get("MIX_THR_MAX", 0.95):
+        values.pop("MIX_THR_MIN")
     return values
 
 

@@ -173,7 +173,7 @@ def test_shaper_reaches_target_within_limits_without_overshoot(target):
         peak_v, peak_a = max(peak_v, abs(s.v)), max(peak_a, abs(s.a))
         extreme = max(extreme, s.r / target)
     assert s.r == pytest.approx(target, abs=1e-6 + 1e-6 * abs(target))
-    assert peak_v <= lim.vel_max * 1.001 and peak_a <= lim.acc_max * 1.05
+    assert peak_v <= lim.speed_toward(target) * 1.001 and peak_a <= lim.acc_max * 1.05
     assert extreme <= 1.0 + 1e-6
 
 

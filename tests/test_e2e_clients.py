@@ -120,7 +120,7 @@ def test_mavproxy_downloads_sets_and_flies(vehicle, tmp_path):
 
 
 def test_mavsdk_health_param_arm_takeoff_move_land(vehicle):
-    v = vehicle("--quiet", "--set", "LAND_SPEED=1.5")
+    v = vehicle("--quiet", "--set", "LAND_SPEED=150")
     r = subprocess.run(
         [sys.executable, str(CLIENTS / "mavsdk_flight.py"), str(v.port)],
         capture_output=True,

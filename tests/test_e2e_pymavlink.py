@@ -29,7 +29,7 @@ def test_identity_telemetry_and_status_line(vehicle):
 
 
 def test_fly_takeoff_setpoint_land(vehicle):
-    v = vehicle("--quiet", "--set", "LAND_SPEED=1.5")
+    v = vehicle("--quiet", "--set", "LAND_SPEED=150")
     m = connect(v.port)
     m.set_mode("GUIDED")
     assert wait_for(m, "COMMAND_ACK", lambda a: a.command in (11, 176), 3).result == 0
@@ -174,7 +174,9 @@ def test_speedup_keeps_peer_timers_sane(vehicle):
     import statistics
     import time
 
-    v = vehicle("--quiet", "--speedup", "20", "--set", "FS_GCS_TIMEOUT=3")
+    v = vehicle(
+        "--quiet", "--speedup", "20", "--set", "FS_GCS_TIMEOUT=3", "--set", "FS_GCS_ENABLE=5"
+    )
     m = connect(v.port)
     m.mav.heartbeat_send(6, 8, 0, 0, 0)
     t0_wall, t0_sim = time.monotonic(), wait_for(m, "ATTITUDE", lambda a: True, 2).time_boot_ms

@@ -54,7 +54,7 @@ def test_hard_landing_is_a_crash():
 
 
 def test_normal_landing_is_not_a_crash():
-    h = Harness({"LAND_SPEED": 2.0})
+    h = Harness({"LAND_SPEED": 200})
     h.take_off(5.0)
     h.command(21)
     msgs = h.run(6.0)

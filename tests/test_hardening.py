@@ -42,7 +42,7 @@ def _shadowing_folder(tmp_path: Path) -> Path:
 def test_commands_run_from_a_folder_with_its_own_tools_package(tmp_path):
     r = run_cli("params", "--defaults", cwd=_shadowing_folder(tmp_path))
     assert r.returncode == 0, r.stderr
-    assert r.stdout.startswith("# quad-sitl default parameters")
+    assert r.stdout.splitlines()[1].startswith("# quad-sitl default parameters")
 
 
 def test_the_demo_says_what_its_vehicle_said_when_it_died(tmp_path):
@@ -139,13 +139,13 @@ def test_after_a_rate_change_and_reboot_the_vehicle_keeps_real_time(vehicle):
 def test_writing_back_the_value_a_ground_station_was_shown_is_not_a_change(tmp_path):
     store = tmp_path / "p.parm"
     h = Harness(store_path=store)
-    h.send(h.mav.param_request_read_encode(1, 1, b"THR_MIN", -1))
+    h.send(h.mav.param_request_read_encode(1, 1, b"MIX_THR_MIN", -1))
     shown = h.received("PARAM_VALUE")[0].param_value  # 0.05000000074505806 as a double
     version = h.fc.params.version
-    h.send(h.mav.param_set_encode(1, 1, b"THR_MIN", shown, M.MAV_PARAM_TYPE_REAL32))
+    h.send(h.mav.param_set_encode(1, 1, b"MIX_THR_MIN", shown, M.MAV_PARAM_TYPE_REAL32))
     assert h.received("PARAM_VALUE")[0].param_value == shown
     assert h.fc.params.version == version and not store.exists()  # nothing changed or saved
-    assert h.fc.params["THR_MIN"] == as_float32(0.05)
+    assert h.fc.params["MIX_THR_MIN"] == as_float32(0.05)
 
 
 def test_every_value_survives_its_wire_encoding():

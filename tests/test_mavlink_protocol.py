@@ -309,9 +309,15 @@ def test_takeoff_needs_guided_and_armed_and_repeat_is_idempotent():
 def test_modes_by_command_and_by_set_mode_message():
     h = Harness()
     for number, mode in identity.MODE_BY_NUMBER.items():
+        if mode is Mode.AUTO:  # refused without a mission, as ArduCopter refuses it
+            h.send(h.mav.command_long_encode(1, 1, 176, 0, 1, number, 0, 0, 0, 0, 0))
+            msgs = h.received()
+            assert [m.result for m in msgs if m.get_type() == "COMMAND_ACK"] == [FAILED]
+            assert any("mission is empty" in t for t in h.texts(msgs))
+            continue
         assert h.command(176, 1, number)[0].result == ACCEPTED
         assert h.fc.mode is mode
-    assert h.command(176, 1, 0)[0].result == DENIED  # STABILIZE: not available
+    assert h.command(176, 1, 1)[0].result == DENIED  # ACRO: not available
     assert h.command(176, 0, 4)[0].result == DENIED  # no custom-mode flag
     h.send(h.mav.set_mode_encode(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4))
     (ack,) = h.received("COMMAND_ACK")
@@ -320,7 +326,7 @@ def test_modes_by_command_and_by_set_mode_message():
 
 
 def test_land_descends_and_disarms_on_the_ground():
-    h = Harness({"LAND_SPEED": 1.0})
+    h = Harness({"LAND_SPEED": 100})
     h.take_off(5.0)
     assert h.command(21, 0, 0, 0, math.nan)[0].result == ACCEPTED  # MAVSDK sends yaw NaN
     h.run(3.0)
@@ -331,7 +337,7 @@ def test_land_descends_and_disarms_on_the_ground():
 
 
 def test_rtl_climbs_returns_home_and_lands():
-    h = Harness({"RTL_ALT": 8.0, "LAND_SPEED": 2.0})
+    h = Harness({"RTL_ALT": 800, "LAND_SPEED": 200})
     h.take_off(4.0)
     h.send(
         h.mav.set_position_target_local_ned_encode(
@@ -525,7 +531,7 @@ def test_messages_for_another_system_or_component_are_ignored():
 
 
 def test_gcs_heartbeat_loss_triggers_land():
-    h = Harness({"FS_GCS_TIMEOUT": 2.0})
+    h = Harness({"FS_GCS_TIMEOUT": 2.0, "FS_GCS_ENABLE": 5})
     gcs = h.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     h.send(gcs)
     h.run(5.0)  # on the ground, a silent ground station is no emergency
@@ -547,14 +553,14 @@ def test_gcs_heartbeat_loss_triggers_land():
 def test_failsafe_does_not_trip_when_only_the_simulation_is_fast():
     # Wall clock frozen: the vehicle runs far faster than real time while the ground station
     # heartbeats on the wall clock, so 10 simulated seconds of silence are no loss.
-    h = Harness({"FS_GCS_TIMEOUT": 2.0}, wall_clock=lambda: 0.0)
+    h = Harness({"FS_GCS_TIMEOUT": 2.0, "FS_GCS_ENABLE": 5}, wall_clock=lambda: 0.0)
     h.send(h.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
     h.take_off(5.0, settle=10.0)
     assert h.fc.mode is Mode.GUIDED
 
 
 def test_no_failsafe_without_a_ground_station():
-    h = Harness({"FS_GCS_TIMEOUT": 1.0})
+    h = Harness({"FS_GCS_TIMEOUT": 2.0, "FS_GCS_ENABLE": 5})
     h.take_off(5.0)
     h.run(3.0)
     assert h.fc.mode is Mode.GUIDED

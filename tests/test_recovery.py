@@ -211,7 +211,7 @@ def apply(fc: FlightController, cmd: tuple) -> None:
         fc.attitude_step(cmd[1], cmd[2], cmd[3])
     elif kind == "heading":
         ref = fc.sim.reference
-        if ref.horizontal:
+        if ref.positional:
             fc.goto(ref.x, ref.y, ref.z, cmd[1])
     elif kind == "hold":
         fc.goto(x[0], x[1], x[2], cmd[1])
@@ -231,7 +231,7 @@ def fly(sequence) -> None:
     commands, last_wait, final = sequence
     tilted = 0.0  # s the current attitude step has been held
     for wait, cmd in [*commands, (last_wait, None)]:
-        if not fc.sim.reference.horizontal:  # an attitude step: at most 3 s (GUID_TIMEOUT)
+        if not fc.sim.reference.positional:  # an attitude step: at most 3 s (GUID_TIMEOUT)
             wait = min(wait, 3.0 - tilted)
             tilted += wait
         else:
@@ -242,7 +242,7 @@ def fly(sequence) -> None:
     if fc.mode is Mode.RTL and final[0] != "mode":
         fc.set_mode(Mode.GUIDED)  # a setpoint in RTL is refused; the pilot takes GUIDED first
     apply(fc, final)
-    if not fc.sim.reference.horizontal:  # the final hold was refused: an attitude step runs
+    if not fc.sim.reference.positional:  # the final hold was refused: an attitude step runs
         fc.goto(*fc.state[:3])
     assert_converges_by_bound(fc, hold=1.0)
 

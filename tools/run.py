@@ -193,7 +193,7 @@ def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
                + (sum(v for k, v in vehicle.signing.counters.items() if k != "accepted")
                   if vehicle.signing else 0))  # fmt: skip
     return (
-        f"t={fc.t:8.1f}s {fc.mode.value:<6} {'ARMED' if fc.armed else 'disarmed':<8} "
+        f"t={fc.t:8.1f}s {fc.mode.name:<9} {'ARMED' if fc.armed else 'disarmed':<8} "
         f"N{n:+7.2f} E{e:+7.2f} D{d:+7.2f} m  roll{math.degrees(r):+6.1f} "
         f"pitch{math.degrees(p):+6.1f} yaw{math.degrees(y):+7.1f} deg  clients {clients}  "
         f"refused {refused}, ignored {c['ignored_target']}, bad frames {c['bad_frames']}"

@@ -84,7 +84,7 @@ MAX_SAMPLES = 100_000_000
 BLOCK = 4096  # samples per seeded block of a distribution's stream
 # Parameters whose valid values depend on others (params.check_consistency): every sample's
 # combination is checked when one of them is sampled.
-COUPLED = {"SIM_RATE_HZ", "ATT_RATE_HZ", "POS_RATE_HZ", "THR_MIN", "THR_MAX"}
+COUPLED = {"SIM_RATE_HZ", "ATT_RATE_HZ", "POS_RATE_HZ", "MIX_THR_MIN", "MIX_THR_MAX"}
 
 
 class ConfigError(InputError):

@@ -1,0 +1,43 @@
+"""LAND (9): descend where the vehicle is, and disarm on touchdown.
+
+The descent is a climb-rate command to the vertical shaper: WPNAV_SPEED_DN (or
+LAND_SPEED_HIGH, if set) above LAND_ALT_LOW, LAND_SPEED below it. The horizontal position is
+held where the mode began (or, for AUTO's NAV_LAND with a position, where it was flown to).
+Touchdown is the plant on the ground for ``flight.LAND_DETECT_S``.
+"""
+
+from __future__ import annotations
+
+from quad_sitl.autopilot.cascade import Z
+from quad_sitl.autopilot.mode import LAND_DETECT_S, FlightMode, Mode
+
+
+def descent(fc) -> None:
+    """Set the vertical reference to descend as LAND does, and disarm once landed."""
+    p = fc.params
+    ref = fc.ref
+    height = fc.state[2] - fc.home[2]
+    high = p["LAND_SPEED_HIGH"] or p["WPNAV_SPEED_DN"]
+    speed = (high if height > p["LAND_ALT_LOW"] / 100.0 else p["LAND_SPEED"]) / 100.0
+    ref.z_mode, ref.vz = Z.VELOCITY, -speed
+    ref.limits_z = None
+    # landed: on the ground this long (the land detector)
+    if fc.on_ground and fc.landed_on_ground_for() >= LAND_DETECT_S:
+        fc.land_complete()
+
+
+class Land(FlightMode):
+    mode = Mode.LAND
+    armable = False
+    landing = True
+
+    def enter(self) -> str | None:
+        if self.fc.flying:
+            self.fc.hold_position()
+        else:
+            self.fc.idle()
+        return None
+
+    def update(self, dt: float) -> None:
+        if self.fc.armed and self.fc.flying:
+            descent(self.fc)

@@ -100,7 +100,7 @@ class FlightController:
         self.home = (0.0, 0.0, 0.0)
         self.pilot.release()
         self._boot()
-        self._event("notice", "Rebooted: landed at home, parameters kept")
+        self.event("notice", "Rebooted: landed at home, parameters kept")
         return True, ""
 
     def _boot(self) -> None:
@@ -191,6 +191,7 @@ class FlightController:
         plant, tg = sim.plant, sim.cascade.target
         sx, sy, sz = sim.cascade.shapers
         b = sim.battery
+        ref = sim.reference
         return Snapshot(
             t=sim.t,
             state=plant.state,
@@ -215,12 +216,12 @@ class FlightController:
             battery_remaining=self._battery_remaining_pct(),
             prearm_ok=not self.arm_checks(),
             guided_submode=self.guided.submode if self.mode is Mode.GUIDED else "",
+            command_position=(ref.x, ref.y, ref.z),
+            command_velocity=(ref.vx, ref.vy, ref.vz),
         )
 
-    def _event(self, severity: str, text: str) -> None:
+    def event(self, severity: str, text: str) -> None:
         self.events.append(Event(severity, text))
-
-    event = _event
 
     # --- what the modes use ---------------------------------------------------------------
 
@@ -305,7 +306,7 @@ class FlightController:
         else:
             self.idle()
         self.failsafe = None
-        self._event("info", "Arming motors" + (" (forced)" if force else ""))
+        self.event("info", "Arming motors" + (" (forced)" if force else ""))
         return True, ""
 
     def disarm(self, force: bool = False) -> tuple[bool, str]:
@@ -322,7 +323,7 @@ class FlightController:
         self._takeoff_alt = None
         self._ground_since = None
         self.idle()
-        self._event("info", text)
+        self.event("info", text)
 
     def set_mode(self, mode: Mode, reason: str = "") -> tuple[bool, str]:
         """Switch to ``mode``; the new mode may refuse (AUTO without a mission)."""
@@ -339,7 +340,7 @@ class FlightController:
             return False, refusal
         previous.exit()
         self._takeoff_alt = None
-        self._event("info", f"Mode {mode.name}" + (f" ({reason})" if reason else "") +
+        self.event("info", f"Mode {mode.name}" + (f" ({reason})" if reason else "") +
                     f" (was {previous.mode.name})")  # fmt: skip
         return True, ""
 
@@ -369,14 +370,14 @@ class FlightController:
             return False
         options = p["FS_OPTIONS"]
         if (options & 16 and self._mode.pilot) or (options & 2 and self.mode is Mode.AUTO):
-            self._event("warning", "GCS failsafe: continuing in " + self.mode.name)
+            self.event("warning", "GCS failsafe: continuing in " + self.mode.name)
             return False
         return self._failsafe("gcs", action, "GCS Failsafe")
 
     def gcs_regained(self) -> None:
         if self.failsafe == "gcs":
             self.failsafe = None
-            self._event("info", "GCS Failsafe Cleared")
+            self.event("info", "GCS Failsafe Cleared")
 
     def pilot_lost(self) -> bool:
         """The pilot's input stopped (RC_FS_TIMEOUT) or its throttle fell below FS_THR_VALUE:
@@ -395,17 +396,17 @@ class FlightController:
     def pilot_regained(self) -> None:
         if self.failsafe == "radio":
             self.failsafe = None
-            self._event("info", "Radio Failsafe Cleared")
+            self.event("info", "Radio Failsafe Cleared")
 
     def _failsafe(self, kind: str, action: Mode, what: str) -> bool:
         options = self.params["FS_OPTIONS"]
         if options & 8 and self._mode.landing_now:
-            self._event("warning", f"{what}: continuing to land")
+            self.event("warning", f"{what}: continuing to land")
             return False
         if self.mode is action or (self.mode is Mode.LAND and action is Mode.RTL):
             return False  # already doing it, or doing more (landing)
         self.failsafe = kind
-        self._event("critical", f"{what}: switching to {action.name}")
+        self.event("critical", f"{what}: switching to {action.name}")
         self.set_mode(action, what)
         return True
 
@@ -450,7 +451,7 @@ class FlightController:
             name, act = "critical", p["BATT_FS_CRT_ACT"]
         b = self.sim.battery
         text = f"Battery 1 is {name} {b.voltage:.2f}V used {1000 * b.used_ah:.0f} mAh"
-        self._event("critical", text)
+        self.event("critical", text)
         if not (self.armed and self.flying):
             return
         if act == 5:
@@ -471,7 +472,7 @@ class FlightController:
             if breach is None and self.failsafe == "fence":
                 self.failsafe = None
             return
-        self._event("critical", f"Fence breach: {breach}")
+        self.event("critical", f"Fence breach: {breach}")
         mode = FENCE_ACTIONS.get(p["FENCE_ACTION"])
         if mode is not None and self.mode is not mode and self.mode is not Mode.LAND:
             self.failsafe = "fence"
@@ -519,11 +520,11 @@ class FlightController:
         try:
             mode = Mode(number)
         except ValueError:
-            self._event("warning", f"Mode {number} (switch position {slot}) not available")
+            self.event("warning", f"Mode {number} (switch position {slot}) not available")
             return
         ok, why = self.set_mode(mode, "RC")
         if not ok:
-            self._event("warning", why)
+            self.event("warning", why)
 
     def _update_modes(self, dt: float) -> None:
         self._mode_switch()

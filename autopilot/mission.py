@@ -17,8 +17,9 @@ import math
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 from quad_sitl.sitl.earth import Origin
 from quad_sitl.sitl.errors import InputError
@@ -227,7 +228,8 @@ def format_wpl(items: list[Item], home: Item | None = None) -> str:
 def _text(v) -> str:
     if isinstance(v, int):
         return str(v)
-    return repr(float(v)) if v != int(v) or math.isnan(v) else f"{v:.6f}"
+    v = float(v)
+    return repr(v) if math.isnan(v) or v != int(v) else f"{v:.6f}"
 
 
 def parse_wpl(text: str, name: str = "mission", kind: int = MISSION) -> list[Item]:
@@ -306,10 +308,27 @@ class ListStore:
             raise
 
 
-def with_seq_home(items: list[Item], home: Item) -> list[Item]:
-    """The mission as the protocol numbers it: home at seq 0."""
-    return [home, *items]
+class MissionFiles:
+    """The three lists of one vehicle in its state directory: ``quad-sitl-sysN.mission``,
+    ``.fence`` and ``.rally``, each a QGC WPL 110 file kept as ``ListStore`` keeps it."""
 
+    SUFFIX: ClassVar[dict[int, str]] = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
 
-def shifted(item: Item, **fields) -> Item:
-    return replace(item, **fields)
+    def __init__(self, directory: Path, system_id: int) -> None:
+        self.stores = {
+            kind: ListStore(directory / f"quad-sitl-sys{system_id}.{suffix}", kind)
+            for kind, suffix in self.SUFFIX.items()
+        }
+
+    def load_into(self, mission: Mission) -> list[str]:
+        """Put the stored lists into ``mission``; returns the warnings (unreadable files)."""
+        warnings = []
+        for kind, store in self.stores.items():
+            items, warning = store.load()
+            if warning:
+                warnings.append(warning)
+            mission.replace(kind, items)
+        return warnings
+
+    def save(self, kind: int, items: list[Item], home: Item | None = None) -> None:
+        self.stores[kind].save(items, home)

@@ -128,6 +128,23 @@ class Auto(FlightMode):
     def exit(self) -> None:
         self._leg = None
 
+    def goto_item(self, seq: int) -> None:
+        """Fly item ``seq`` now (MISSION_SET_CURRENT while in AUTO): from where the vehicle
+        is, as ArduCopter starts the new command."""
+        self._leg = None
+        if self.fc.flying:
+            self._start(seq)
+
+    def mission_changed(self, seq: int) -> None:
+        """A new mission was accepted while this one flew: carry on from item ``seq`` of the
+        new one (its last item if it is shorter), as ArduPilot keeps its place."""
+        m = self.fc.mission
+        if not m.items:
+            self._finish()
+            return
+        m.set_current(min(seq, len(m.items)))
+        self.goto_item(m.current)
+
     @property
     def landing_now(self) -> bool:
         if self._rtl is not None:
@@ -266,16 +283,7 @@ class Auto(FlightMode):
     def _do(self, it: Item, seq: int) -> None:
         fc = self.fc
         if it.command == DO_CHANGE_SPEED:
-            kind, speed = int(it.param1), it.param2
-            if speed > 0:
-                if kind in (0, 1):
-                    self._speed_xy = speed
-                elif kind == 2:
-                    self._speed_up = speed
-                elif kind == 3:
-                    self._speed_dn = speed
-                if self._leg is not None:
-                    self._leg.lim = self._leg_limits(self._leg.u)
+            self.change_speed(int(it.param1), it.param2)
         elif it.command == DO_SET_HOME:
             x = fc.state
             fc.home = (x[0], x[1], x[2]) if it.param1 == 1 else local_position(
@@ -290,16 +298,23 @@ class Auto(FlightMode):
             return
         self._complete(seq)
 
+    def change_speed(self, kind: int, speed: float) -> None:
+        """DO_CHANGE_SPEED: ``kind`` 0/1 horizontal, 2 climb, 3 descent; ``speed`` [m/s], and
+        a speed not above 0 keeps the one in use, as ArduCopter."""
+        if not speed > 0:
+            return
+        if kind in (0, 1):
+            self._speed_xy = speed
+        elif kind == 2:
+            self._speed_up = speed
+        elif kind == 3:
+            self._speed_dn = speed
+        if self._leg is not None:
+            self._leg.lim = self._leg_limits(self._leg.u)
+
     def _start_yaw(self, it: Item) -> None:
-        x = self.fc.state
-        # CONDITION_YAW: p1 deg (clockwise from north), p4 1 relative, p3 -1 counter-clockwise
-        angle = math.radians(it.param1)
-        if it.param4 == 1:
-            direction = -1.0 if it.param3 < 0 else 1.0
-            heading = -x[5] + direction * angle  # MAVLink yaw is -psi
-        else:
-            heading = angle
-        self.fc.ref.yaw, self.fc.ref.psi = Yaw.ANGLE, -heading
+        psi = yaw_target(it.param1, it.param3, it.param4, self.fc.state[5])
+        self.fc.ref.yaw, self.fc.ref.psi = Yaw.ANGLE, psi
 
     def _check_condition(self) -> None:
         if self._condition is None:
@@ -399,7 +414,7 @@ class Auto(FlightMode):
         self._since = fc.t
         if it.command in (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_TAKEOFF):
             if it.command == NAV_TAKEOFF or (it.command == NAV_WAYPOINT and it.param1 <= 0):
-                self._nav_done(carry=it.command == NAV_WAYPOINT)
+                self._nav_done(carry=it.command == NAV_WAYPOINT and self._passes_through(it))
                 return
             self._phase = "hold"
         elif it.command == NAV_LOITER_TURNS:
@@ -446,7 +461,7 @@ class Auto(FlightMode):
         if nxt is None:
             self._finish()
             return
-        if carry:
+        if carry and fc.mission.item(nxt).command == NAV_WAYPOINT:
             it = fc.mission.item(nxt)
             fc.mission.current = nxt
             self._nav, self._nav_seq = it, nxt
@@ -467,3 +482,12 @@ class Auto(FlightMode):
             self._run_do()
             return
         self._start(nxt)
+
+
+def yaw_target(angle_deg: float, direction: float, relative: float, psi_now: float) -> float:
+    """CONDITION_YAW's heading as the paper's psi [rad]: ``angle_deg`` clockwise from north,
+    or with ``relative`` = 1 from the current heading, clockwise unless ``direction`` < 0."""
+    angle = math.radians(angle_deg)
+    if relative != 1:
+        return -angle  # MAVLink's yaw is -psi
+    return psi_now - (-1.0 if direction < 0 else 1.0) * angle

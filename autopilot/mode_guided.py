@@ -194,10 +194,10 @@ class Guided(FlightMode):
         if thrust is not None:
             ref.z_mode = Z.THRUST
             ref.thrust = thrust * fc.sim.nominal.max_thrust
-        elif climb is not None:
+        elif climb:
             ref.z_mode, ref.vz = Z.VELOCITY, climb
             self._climb_rate = climb
-        elif ref.z_mode is not Z.POSITION:
+        elif ref.z_mode is not Z.POSITION:  # 0.5 thrust, or none: hold the height
             fc.sim.cascade.start_from(fc.state, horizontal=False)
             ref.z_mode, ref.z, ref.vz = Z.POSITION, fc.state[2], 0.0
         self.submode = "angle"
@@ -211,6 +211,14 @@ class Guided(FlightMode):
         if lean > angle_max:
             phi, theta = phi * angle_max / lean, theta * angle_max / lean
         return phi, theta
+
+    def set_heading(self, psi: float) -> tuple[bool, str]:
+        """Turn to ``psi`` [rad] and hold it, the target otherwise as it is (CONDITION_YAW)."""
+        if not math.isfinite(psi):
+            return False, "heading ignored: not a number"
+        self._yaw_follows = False
+        self.fc.ref.yaw, self.fc.ref.psi = Yaw.ANGLE, psi
+        return True, ""
 
     def brake_and_hold(self) -> None:
         """Stop where the vehicle can and hold (a pattern ArduCopter refuses)."""

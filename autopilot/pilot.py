@@ -78,15 +78,19 @@ class PilotInput:
         self.channels = [None] * N_CHANNELS
 
     def sticks(self, p) -> Sticks | None:
-        """The sticks under the calibration in ``p``, or None without the four main channels."""
+        """The sticks under the calibration in ``p``, or None when none of the four main
+        channels is held. A main channel not held rests where ArduPilot SITL's simulated
+        radio rests it, centred; the throttle, which SITL rests at its minimum, rests here at
+        mid-stick (hold height in ALT_HOLD), so that MAVProxy's ``rc 1 1600`` alone does not
+        drop the vehicle."""
         roll, pitch = p["RCMAP_ROLL"], p["RCMAP_PITCH"]
         throttle, yaw = p["RCMAP_THROTTLE"], p["RCMAP_YAW"]
-        if any(self.channels[c - 1] is None for c in (roll, pitch, throttle, yaw)):
+        if all(self.channels[c - 1] is None for c in (roll, pitch, throttle, yaw)):
             return None
         return Sticks(
             roll=self._centred(roll, p),
             pitch=self._centred(pitch, p),
-            throttle=self._range(throttle, p),
+            throttle=0.5 if self.channels[throttle - 1] is None else self._range(throttle, p),
             yaw=self._centred(yaw, p),
         )
 
@@ -111,6 +115,8 @@ class PilotInput:
         """-1..1 around the trim, with the dead zone (ArduPilot's pwm_to_angle)."""
         lo, hi, trim, reversed_, dz = self._calibration(ch, p)
         pwm = self.channels[ch - 1]
+        if pwm is None:
+            return 0.0
         if pwm > trim + dz:
             v = (pwm - trim - dz) / max(hi - trim - dz, 1.0)
         elif pwm < trim - dz:

@@ -36,3 +36,5 @@ class Snapshot:
     battery_remaining: int  # %, of BATT_CAPACITY (or of the pack) left
     prearm_ok: bool  # arming would pass its checks now (flight.arm_checks)
     guided_submode: str  # in GUIDED: "hold", "takeoff", "pos", "posvel", "vel", "accel", "angle"
+    command_position: tuple[float, float, float]  # m, the target the mode set (before shaping)
+    command_velocity: tuple[float, float, float]  # m/s, the velocity command or feed-forward

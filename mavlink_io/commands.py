@@ -15,6 +15,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quad_sitl.autopilot.flight import FORCE_CODE, Mode
+from quad_sitl.autopilot.mode_auto import yaw_target
 from quad_sitl.mavlink_io import frames, identity
 from quad_sitl.mavlink_io.telemetry import DEFAULT_RATES_HZ
 
@@ -142,6 +143,8 @@ def _set_mode(vehicle, base_mode: int, custom_mode: int):
     if mode is None:
         return DENIED, f"Mode {identity.mode_name(custom_mode)} not available"
     ok, reason = vehicle.fc.set_mode(mode)
+    if ok:
+        vehicle.state_changed()  # clients confirm by the heartbeat: send it now
     return (ACCEPTED, None) if ok else (FAILED, reason)
 
 
@@ -228,7 +231,102 @@ def _get_home(vehicle, link, cmd):
     return ACCEPTED, None
 
 
+def _mission_start(vehicle, link, cmd):
+    """MISSION_START (params 1, 2: first and last item, 0 for the whole mission): AUTO from
+    the first item. On the ground and armed this takes off, as ArduCopter's (auto-armed)."""
+    first, last = cmd.p[0], cmd.p[1]
+    if not _finite(first, last) or first < 0 or last < 0:
+        return DENIED, "Mission start: first and last item must be 0 or item numbers"
+    if last not in (0.0, float(len(vehicle.fc.mission.items))):
+        return UNSUPPORTED, "Mission start: only the whole mission (last item 0) is supported"
+    fc = vehicle.fc
+    if not fc.mission.items:
+        return FAILED, "Mission start: no mission"
+    if first > 0:
+        refusal = vehicle.missions.set_current(int(first), reset=True)
+        if refusal:
+            return DENIED, refusal
+    elif fc.mode is not Mode.AUTO:
+        fc.mission.restart()
+    if fc.mode is not Mode.AUTO:
+        ok, reason = fc.set_mode(Mode.AUTO)
+        if not ok:
+            return FAILED, reason
+        vehicle.state_changed()
+    return ACCEPTED, None
+
+
+def _set_mission_current(vehicle, link, cmd):
+    """DO_SET_MISSION_CURRENT: param1 the item (-1: keep it), param2 1 resets the mission's
+    jump counters and progress, as MAVLink 2's definition."""
+    seq, reset = cmd.p[0], cmd.p[1]
+    if not _finite(seq, reset) or seq != int(seq):
+        return DENIED, "Set mission current: param1 must be an item number"
+    fc = vehicle.fc
+    if seq == -1:
+        seq = fc.mission.current
+    refusal = vehicle.missions.set_current(int(seq), reset=reset == 1)
+    return (ACCEPTED, None) if refusal is None else (DENIED, refusal)
+
+
+def _change_speed(vehicle, link, cmd):
+    """DO_CHANGE_SPEED: param1 the speed type (0/1 ground or air, 2 climb, 3 descent),
+    param2 m/s (-1 or 0 keeps the current one). In GUIDED and AUTO, as ArduCopter."""
+    kind, speed = cmd.p[0], cmd.p[1]
+    if not _finite(kind, speed) or kind not in (0, 1, 2, 3):
+        return DENIED, "Change speed: param1 must be 0-3 and param2 a speed in m/s"
+    fc = vehicle.fc
+    if fc.mode is Mode.AUTO:
+        fc.auto.change_speed(int(kind), speed)
+        return ACCEPTED, None
+    if fc.mode is Mode.GUIDED:
+        if kind > 1:
+            return UNSUPPORTED, "Change speed: GUIDED changes the horizontal speed only"
+        if speed <= 0:
+            return ACCEPTED, None
+        ok, reason = fc.guided.change_speed(speed)
+        return (ACCEPTED, None) if ok else (DENIED, reason)
+    return TEMP_REJECTED, f"Change speed: needs GUIDED or AUTO, not {fc.mode.name}"
+
+
+def _condition_yaw(vehicle, link, cmd):
+    """CONDITION_YAW in GUIDED: param1 deg, param3 direction (-1 counter-clockwise), param4
+    1 relative. The turn is at the attitude loop's pace (param2's rate is not followed)."""
+    angle, direction, relative = cmd.p[0], cmd.p[2], cmd.p[3]
+    if not _finite(angle, direction, relative) or not -360.0 <= angle <= 360.0:
+        return DENIED, "Condition yaw: param1 must be an angle in degrees"
+    fc = vehicle.fc
+    if fc.mode is not Mode.GUIDED or not (fc.armed and fc.flying):
+        return FAILED, "Condition yaw: needs GUIDED and flying"
+    ok, reason = fc.guided.set_heading(yaw_target(angle, direction, relative, fc.state[5]))
+    return (ACCEPTED, None) if ok else (FAILED, reason)
+
+
+def _set_home(vehicle, link, cmd):
+    """DO_SET_HOME: param1 1 here, else lat, lon, alt (AMSL; frame GLOBAL, as ArduPilot)."""
+    fc = vehicle.fc
+    if cmd.p[0] == 1.0:
+        x = fc.state
+        fc.home = (x[0], x[1], x[2])
+    else:
+        lat, lon, alt = cmd.p[4], cmd.p[5], cmd.p[6]
+        if not _finite(lat, lon, alt) or not (-90 <= lat <= 90 and -180 <= lon <= 180):
+            return DENIED, "Set home: latitude, longitude and altitude must be valid numbers"
+        if lat == 0.0 and lon == 0.0:
+            return DENIED, "Set home: latitude 0, longitude 0 is not a home"
+        if cmd.frame in GLOBAL_FRAMES_RELATIVE:
+            alt += vehicle.home.alt + fc.home[2]
+        fc.home = vehicle.home.to_local(lat, lon, alt)
+    vehicle.send(link, vehicle.telemetry.home_position())
+    return ACCEPTED, None
+
+
 HANDLERS = {
+    M.MAV_CMD_MISSION_START: _mission_start,
+    M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
+    M.MAV_CMD_DO_CHANGE_SPEED: _change_speed,
+    M.MAV_CMD_CONDITION_YAW: _condition_yaw,
+    M.MAV_CMD_DO_SET_HOME: _set_home,
     M.MAV_CMD_COMPONENT_ARM_DISARM: _arm_disarm,
     M.MAV_CMD_NAV_TAKEOFF: _takeoff,
     M.MAV_CMD_NAV_LAND: _land,

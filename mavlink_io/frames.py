@@ -54,6 +54,19 @@ def body_rates_frd(x: Sequence[float]) -> tuple[float, float, float]:
     return p, -q, -r
 
 
+def euler_rates_from_body_frd(
+    attitude: Sequence[float], rates: Sequence[float]
+) -> tuple[float, float, float]:
+    """The paper's Euler-angle rates (phi', theta', psi') [rad/s] of FRD body rates (p, q, r)
+    at the paper's attitude (phi, theta): the inverse of ``body_rates_frd``."""
+    phi, theta = attitude[0], attitude[1]
+    p, q, r = rates[0], -rates[1], -rates[2]  # FRD to the paper's FLU body
+    sp, cp = math.sin(phi), math.cos(phi)
+    ct = max(math.cos(theta), 1e-6)
+    turn = q * sp + r * cp
+    return p + turn * math.sin(theta) / ct, q * cp - r * sp, turn / ct
+
+
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
     """(w, x, y, z) of Z-Y-X Euler angles."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)

@@ -47,6 +47,8 @@ CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST  # ints travel as cast floats
     | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # the mission is read as MISSION_ITEM_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
@@ -61,13 +63,24 @@ def package_version() -> str:
         return "0.0.0"
 
 
-FIRMWARE_VERSION = tuple(int(p) for p in package_version().split(".")[:3])
-FIRMWARE_TYPE_OFFICIAL = 255
+# The ArduCopter version whose behaviour and parameter set this vehicle follows: a
+# compatibility level for ground stations (QGroundControl picks its ArduCopter 4.6 metadata by
+# it), not a claim to be ArduPilot. Type DEV: an OFFICIAL version older than the current
+# stable makes QGroundControl ask for a firmware update.
+COMPATIBLE_VERSION = (4, 6, 0)
+FIRMWARE_TYPE_DEV = 0
 
 
 def flight_sw_version() -> int:
-    major, minor, patch = FIRMWARE_VERSION
-    return (major << 24) | (minor << 16) | (patch << 8) | FIRMWARE_TYPE_OFFICIAL
+    major, minor, patch = COMPATIBLE_VERSION
+    return (major << 24) | (minor << 16) | (patch << 8) | FIRMWARE_TYPE_DEV
+
+
+def package_version_number() -> int:
+    """quad-sitl's own version in AUTOPILOT_VERSION's encoding (major, minor, patch, 0)."""
+    parts = [int(p) if p.isdigit() else 0 for p in package_version().split(".")[:3]]
+    major, minor, patch = [*parts, 0, 0, 0][:3]
+    return (major << 24) | (minor << 16) | (patch << 8)
 
 
 def mode_name(number: int) -> str:

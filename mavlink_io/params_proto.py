@@ -56,8 +56,12 @@ class ParamStore:
         """Saved values and a warning (None if the file was good or absent)."""
         if not self.path.exists():
             return {}, None
+        notes: list[str] = []
         try:
-            return read_param_file(self.path), None
+            values = read_param_file(self.path, notes)
+            # An old file's units converted: said once, and the file is rewritten in the new
+            # units at start (tools/run.py saves when values differ from the file's).
+            return values, "; ".join(notes) if notes else None
         except ParameterError as exc:
             warning = f"parameter file {self.path} is unreadable ({exc})"
         if self.backup.exists():

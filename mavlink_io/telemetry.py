@@ -50,14 +50,24 @@ DEFAULT_RATES_HZ = {
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.2,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: 0.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_RC_CHANNELS: 2.0,
 }
 MAX_RATE_HZ = 200.0  # a faster request is clamped to this
 
 # REQUEST_DATA_STREAM groups, as ArduPilot fills them.
 STREAM_GROUPS = {
     M.MAV_DATA_STREAM_RAW_SENSORS: [M.MAVLINK_MSG_ID_GPS_RAW_INT],
-    M.MAV_DATA_STREAM_EXTENDED_STATUS: [M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT],
-    M.MAV_DATA_STREAM_RC_CHANNELS: [M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW],
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: [
+        M.MAVLINK_MSG_ID_SYS_STATUS,
+        M.MAVLINK_MSG_ID_GPS_RAW_INT,
+        M.MAVLINK_MSG_ID_MISSION_CURRENT,
+    ],
+    M.MAV_DATA_STREAM_RC_CHANNELS: [
+        M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
+        M.MAVLINK_MSG_ID_RC_CHANNELS,
+    ],
     M.MAV_DATA_STREAM_POSITION: [
         M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
         M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
@@ -69,9 +79,18 @@ STREAM_GROUPS = {
         M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
         M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
         M.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+        M.MAVLINK_MSG_ID_BATTERY_STATUS,
     ],
 }
 STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = sorted({i for g in STREAM_GROUPS.values() for i in g})
+
+# POSITION_TARGET_LOCAL_NED type_mask per GUIDED submode, as ArduCopter sends it: position
+# (velocity, acceleration, yaw and yaw rate ignored), position with velocity and acceleration,
+# velocity with acceleration, acceleration alone.
+MASK_POSITION = 0x0DF8
+MASK_POSITION_VELOCITY = 0x0DC0
+TARGET_MASKS = {"hold": MASK_POSITION, "takeoff": MASK_POSITION, "pos": MASK_POSITION,
+                "posvel": 0x0C00, "vel": 0x0C07, "accel": 0x0C3F}  # fmt: skip
 
 LANDED_STATES = {
     LandedState.ON_GROUND: M.MAV_LANDED_STATE_ON_GROUND,
@@ -106,6 +125,9 @@ class Telemetry:
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+            M.MAVLINK_MSG_ID_RC_CHANNELS: self.rc_channels,
         }
 
     # --- helpers --------------------------------------------------------------------------
@@ -137,25 +159,71 @@ class Telemetry:
         base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED
         if v.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        status = M.MAV_STATE_ACTIVE if v.armed else M.MAV_STATE_STANDBY
         return self.mav.heartbeat_encode(
             identity.VEHICLE_TYPE,
             identity.AUTOPILOT,
             base,
             int(v.mode),
-            status,
+            system_status(v),
         )
 
     def sys_status(self):
+        v = self.fc.snapshot()
         # GEOFENCE healthy means "no breach" (as ArduPilot reports it with no fence): without it
         # MAVProxy announces "fence breach" for a vehicle that has no fence at all.
+        present = SENSORS
         health = SENSORS | M.MAV_SYS_STATUS_GEOFENCE
-        if self.fc.armed:  # pre-arm checks are for arming; armed, the bit reads as passed too
-            health |= M.MAV_SYS_STATUS_PREARM_CHECK
+        if self.fc.params["BATT_MONITOR"]:
+            present |= M.MAV_SYS_STATUS_SENSOR_BATTERY
+            health |= M.MAV_SYS_STATUS_SENSOR_BATTERY
+        if not (v.armed or v.prearm_ok):
+            # QGroundControl's "Ready to fly" is this bit healthy; armed, the checks are past.
+            health &= ~M.MAV_SYS_STATUS_PREARM_CHECK
         load = min(1000, round(self.load_percent * 10))  # in 0.1 % units
+        volt, current, remaining = self._battery_fields(v)
         return self.mav.sys_status_encode(
-            SENSORS, SENSORS, health, load, 12600, -1, -1, 0, 0, 0, 0, 0, 0
+            present, present, health, load, volt, current, remaining, 0, 0, 0, 0, 0, 0
         )
+
+    def _battery_fields(self, v) -> tuple[int, int, int]:
+        """(mV, cA, %) as SYS_STATUS and BATTERY_STATUS carry them; unknown without a monitor."""
+        if not self.fc.params["BATT_MONITOR"]:
+            return 65535, -1, -1
+        volt = min(65534, max(0, round(v.battery_voltage * 1000)))
+        current = min(32767, max(-1, round(v.battery_current * 100)))
+        return volt, current, v.battery_remaining
+
+    def battery_status(self):
+        """The pack as ArduPilot reports it: voltages[0] the pack in mV, the other cells
+        unknown (65535), current in cA, consumed mAh and hJ, remaining %."""
+        v = self.fc.snapshot()
+        volt, current, remaining = self._battery_fields(v)
+        consumed = round(v.battery_used_mah) if volt != 65535 else -1
+        energy = round(v.battery_energy_j / 100.0) if volt != 65535 else -1
+        return self.mav.battery_status_encode(
+            0,
+            M.MAV_BATTERY_FUNCTION_ALL,
+            M.MAV_BATTERY_TYPE_LIPO,
+            32767,  # temperature unknown
+            [volt] + [65535] * 9,
+            current,
+            consumed,
+            energy,
+            remaining,
+        )
+
+    def mission_current(self):
+        """The mission's current item, its length without home, and its state and mode."""
+        m = self.fc.mission
+        state, mode = self.fc.auto.mission_state()
+        seq = m.current if m.items else 0
+        return self.mav.mission_current_encode(seq, len(m.items), state, mode)
+
+    def rc_channels(self):
+        """What the pilot's input holds now, per channel (UINT16_MAX where nothing is held)."""
+        ch = [65535 if c is None else c for c in self.fc.pilot.channels]
+        count = len(ch) if self.fc.pilot.active else 0
+        return self.mav.rc_channels_encode(self.time_boot_ms, count, *ch, 65535, 65535, 255)
 
     def system_time(self):
         t_us = int(self.fc.t * 1e6)
@@ -237,12 +305,17 @@ class Telemetry:
         )
 
     def position_target_local_ned(self):
-        """The shaped reference the position loop tracks, and the commanded yaw."""
+        """What the position loop is after: in GUIDED the active target, with the type_mask
+        ArduCopter sends for its submode; in the other modes the shaped reference."""
         v = self.fc.snapshot()
-        n, e, d = frames.ned_from_nwu(*v.position_target)
-        vn, ve, vd = frames.ned_from_nwu(*v.velocity_target)
+        mask = TARGET_MASKS.get(v.guided_submode)
+        if mask is None:  # not GUIDED, or GUIDED flying an attitude target
+            pos, vel, mask = v.position_target, v.velocity_target, MASK_POSITION_VELOCITY
+        else:
+            pos, vel = v.command_position, v.command_velocity
+        n, e, d = frames.ned_from_nwu(*pos)
+        vn, ve, vd = frames.ned_from_nwu(*vel)
         yaw = frames.wrap_pi(-v.target_psi)
-        mask = 0b110111000000  # accelerations, force and yaw rate not set
         return self.mav.position_target_local_ned_encode(
             self.time_boot_ms,
             M.MAV_FRAME_LOCAL_NED,
@@ -282,10 +355,13 @@ class Telemetry:
         )
 
     def autopilot_version(self):
+        """Firmware type DEV at ArduCopter 4.6 (``identity.COMPATIBLE_VERSION``): what picks
+        QGroundControl's ArduCopter 4.6 parameter metadata without a firmware-update nag. The
+        package's own version travels as the middleware version."""
         return self.mav.autopilot_version_encode(
             identity.CAPABILITIES,
             identity.flight_sw_version(),
-            0,
+            identity.package_version_number(),
             0,
             0,
             [0] * 8,
@@ -295,3 +371,11 @@ class Telemetry:
             0,
             0,
         )
+
+
+def system_status(v) -> int:
+    """HEARTBEAT system_status, consistent with EXTENDED_SYS_STATE: STANDBY on the ground,
+    ACTIVE in the air, CRITICAL in the air under a failsafe."""
+    if v.landed_state is LandedState.ON_GROUND:
+        return M.MAV_STATE_STANDBY
+    return M.MAV_STATE_CRITICAL if v.failsafe else M.MAV_STATE_ACTIVE

@@ -12,15 +12,19 @@ from __future__ import annotations
 import math
 import struct
 import time
+import traceback
 from collections.abc import Callable
 from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quad_sitl.autopilot.flight import FlightController
+from quad_sitl.autopilot.mission import MissionFiles
 from quad_sitl.autopilot.params import SPECS
-from quad_sitl.mavlink_io import commands, identity, mission, setpoints
+from quad_sitl.mavlink_io import commands, identity, setpoints
 from quad_sitl.mavlink_io.frames import Home
+from quad_sitl.mavlink_io.mission import MissionProtocol
 from quad_sitl.mavlink_io.params_proto import ParamServer, ParamStore, decode_id
+from quad_sitl.mavlink_io.rc_input import PilotLink
 from quad_sitl.mavlink_io.signing import Signing
 from quad_sitl.mavlink_io.telemetry import DEFAULT_RATES_HZ, MAX_RATE_HZ, STREAM_GROUPS, Telemetry
 from quad_sitl.mavlink_io.wall_cap import WallCap
@@ -46,6 +50,7 @@ LOOP_VALUES = (
 )
 GCS_CHECK_TICKS = 100  # failsafe check period, physics ticks
 STATUSTEXT_MAX = 200  # bytes; longer texts are cut
+PREARM_REPORT_S = 30.0  # s between "PreArm:" reasons while disarmed, as ArduPilot
 STATUSTEXT_REPEAT_S = 1.0  # wall s: the same refusal text at most once (20 Hz setpoints)
 
 
@@ -59,6 +64,7 @@ class MavlinkVehicle:
         recorder: Callable[[bytes], None] | None = None,
         wall_clock: Callable[[], float] = time.monotonic,
         signing: Signing | None = None,
+        mission_files: MissionFiles | None = None,
     ) -> None:
         if not 1 <= system_id <= 255:
             raise ValueError(f"system id must be in 1..255, got {system_id}")
@@ -68,6 +74,12 @@ class MavlinkVehicle:
         self.recorder = recorder  # gets every packed message, sent or received (tlog)
         self.wall_clock = wall_clock  # for the wall-second telemetry cap and the GCS failsafe
         self.signing = signing
+        self.mission_files = mission_files  # where accepted lists are stored (None: memory only)
+        fc.mission.origin = self.home
+        self.load_warnings: list[str] = []
+        if mission_files is not None:
+            self.load_warnings = mission_files.load_into(fc.mission)
+            fc.fence.load(fc.mission.fence, self.home)
         self._builder = M.MAVLink(None, srcSystem=system_id, srcComponent=identity.COMPONENT_ID)
         self.telemetry = Telemetry(fc, self.home, self._builder)
         self.params = ParamServer(fc.params, store)
@@ -83,12 +95,20 @@ class MavlinkVehicle:
             "bad_frames": 0,
             "telemetry_errors": 0,
             "log_errors": 0,
+            "rejected_pilot": 0,
+            "handler_errors": 0,
         }
+        self.raise_errors = False  # True in tests: a handler's exception fails the test
         self.gcs_seen = False
         self._gcs_last: tuple[float, float] | None = None  # (sim, wall) of the last GCS beat
         self.command_cache: dict[tuple[int, int, int], tuple[tuple, int, float]] = {}
         self._last_text: dict[str, float] = {}
         self._text_id = 0
+        self.missions = MissionProtocol(self)
+        self.pilot_link = PilotLink(self)
+        self._shown: tuple = (fc.mode, fc.armed)  # what the last heartbeat said
+        self._mission_shown: tuple | None = None  # what the last MISSION_CURRENT said
+        self._prearm_said: tuple[float, float] | None = None  # (sim, wall) of the last PreArm
 
     # --- links and sending ----------------------------------------------------------------
 
@@ -166,17 +186,59 @@ class MavlinkVehicle:
     # --- the loop -------------------------------------------------------------------------
 
     def tick(self) -> None:
-        self.fc.step()
-        if self.fc.tick % GCS_CHECK_TICKS == 0:
+        fc = self.fc
+        fc.step()
+        if fc.tick % GCS_CHECK_TICKS == 0:
             self._check_gcs()
+            wall = self.wall_clock()
+            self.missions.tick(wall, fc.t)
+            self.pilot_link.tick()
             if self.signing is not None:
                 self.signing.tick(self.links)
-        if self.fc.events:
-            while self.fc.events:
-                e = self.fc.events.popleft()
+            self.state_changed()
+            self._prearm_report(wall)
+        if fc.events:
+            while fc.events:
+                e = fc.events.popleft()
                 self.statustext(e.text, e.severity)
-        if self.fc.t >= self._next_due:
+            self.state_changed()
+        if fc.t >= self._next_due:
             self._stream()
+
+    def state_changed(self) -> None:
+        """Say at once what clients wait for: a new mode or arming state (HEARTBEAT), an item
+        reached (MISSION_ITEM_REACHED), a new current item (MISSION_CURRENT). Waiting for
+        the 1 Hz streams would make a client that confirms a mode change slow by a second."""
+        fc = self.fc
+        shown = (fc.mode, fc.armed)
+        if shown != self._shown:
+            self._shown = shown
+            self.broadcast(self.telemetry.heartbeat())
+        reached = fc.auto.reached
+        while reached:
+            self.broadcast(self._builder.mission_item_reached_encode(reached.popleft()))
+        self.mission_changed()
+
+    def _prearm_report(self, wall: float) -> None:
+        """Disarmed with a failing check: its reason every PREARM_REPORT_S, as ArduPilot
+        repeats its "PreArm:" texts (both clocks, so a fast simulation does not flood)."""
+        fc = self.fc
+        last = self._prearm_said
+        if fc.armed or (last is not None and (fc.t - last[0] < PREARM_REPORT_S
+                                              or wall - last[1] < PREARM_REPORT_S)):  # fmt: skip
+            return
+        checks = fc.arm_checks()
+        if checks:
+            self._prearm_said = (fc.t, wall)
+            self.statustext(checks[0], "critical")
+
+    def mission_changed(self, force: bool = False) -> None:
+        """MISSION_CURRENT to every link when the current item, the count or the state moved."""
+        m = self.fc.mission
+        shown = (m.current, len(m.items), self.fc.auto.mission_state())
+        if force or shown != self._mission_shown:
+            self._mission_shown = shown
+            self.broadcast(self.telemetry.mission_current())
 
     def _stream(self) -> None:
         t = self.fc.t
@@ -220,6 +282,9 @@ class MavlinkVehicle:
         self._gcs_last = None
         self.command_cache.clear()
         self._last_text.clear()
+        self.missions.upload = None
+        self.pilot_link.rebooted()
+        self._shown = (self.fc.mode, self.fc.armed)
 
     def loop_report(self, summary: dict[str, float]) -> None:
         """The loop statistics of the last wall second, as NAMED_VALUE_FLOAT to every link."""
@@ -259,8 +324,18 @@ class MavlinkVehicle:
                 self.statustext(f"{mtype} rejected: {why} (signing is on)", "warning", link)
                 return
         handler = self._HANDLERS.get(mtype)
-        if handler is not None:
+        if handler is None:
+            return
+        try:
             handler(self, link, msg)
+        except Exception as exc:
+            # A defect in one handler must not take the vehicle down with everything it has
+            # acknowledged: counted, said, and printed for the bug report. Tests raise instead.
+            if self.raise_errors:
+                raise
+            self.counters["handler_errors"] += 1
+            traceback.print_exc()
+            self.statustext(f"Internal error handling {mtype}: {exc!r}"[:100], "error")
 
     def _for_me(self, msg) -> bool:
         ts = getattr(msg, "target_system", 0)
@@ -269,9 +344,13 @@ class MavlinkVehicle:
 
     def _on_heartbeat(self, link, msg) -> None:
         if msg.type == M.MAV_TYPE_GCS:
-            self.gcs_seen = True
-            self._gcs_last = (self.fc.t, self.wall_clock())
-            self.fc.gcs_regained()
+            self.gcs_beat()
+
+    def gcs_beat(self) -> None:
+        """The ground station is there (its heartbeat, or pilot input from it)."""
+        self.gcs_seen = True
+        self._gcs_last = (self.fc.t, self.wall_clock())
+        self.fc.gcs_regained()
 
     def _check_gcs(self) -> None:
         """GCS failsafe: lost after FS_GCS_TIMEOUT without a heartbeat in both simulated and
@@ -292,14 +371,25 @@ class MavlinkVehicle:
         reply, refusal = self.params.read(self._builder, msg)
         if reply is not None:
             self.send(link, reply)
+            self._say_if_inert(reply, link)
         if refusal:
             self.statustext(refusal, "warning", link)
+
+    def _say_if_inert(self, reply, link) -> None:
+        """A parameter kept for ground stations that nothing here acts on says so when it is
+        read or set one by one (not in the full list: a connect would drown in text)."""
+        name = decode_id(reply.param_id).upper()
+        spec = SPECS.get(name)
+        if spec is not None and not spec.acts:
+            self.statustext(f"{name}: stored only, nothing in this vehicle acts on it", "info",
+                            link)  # fmt: skip
 
     def _on_param_set(self, link, msg) -> None:
         before = self.fc.params.version
         reply, refusal = self.params.set(self._builder, msg)
         if reply is not None:
             self.broadcast(reply)
+            self._say_if_inert(reply, link)
         if refusal:
             self.statustext(refusal, "warning")
         elif self.fc.params.version != before:
@@ -357,13 +447,18 @@ class MavlinkVehicle:
         "COMMAND_LONG": commands.on_command_long,
         "COMMAND_INT": commands.on_command_int,
         "SET_MODE": commands.on_set_mode,
-        "MISSION_REQUEST_LIST": mission.on_request_list,
-        "MISSION_REQUEST_INT": mission.on_request_int,
-        "MISSION_REQUEST": mission.on_request,
-        "MISSION_COUNT": mission.on_count,
-        "MISSION_ITEM_INT": mission.on_item,
-        "MISSION_ITEM": mission.on_item,
-        "MISSION_CLEAR_ALL": mission.on_clear_all,
+        "MISSION_REQUEST_LIST": lambda v, link, m: v.missions.on_request_list(link, m),
+        "MISSION_REQUEST_INT": lambda v, link, m: v.missions.on_request(link, m),
+        "MISSION_REQUEST": lambda v, link, m: v.missions.on_request(link, m),
+        "MISSION_COUNT": lambda v, link, m: v.missions.on_count(link, m),
+        "MISSION_ITEM_INT": lambda v, link, m: v.missions.on_item(link, m),
+        "MISSION_ITEM": lambda v, link, m: v.missions.on_item(link, m),
+        "MISSION_CLEAR_ALL": lambda v, link, m: v.missions.on_clear_all(link, m),
+        "MISSION_SET_CURRENT": lambda v, link, m: v.missions.on_set_current(link, m),
+        "MISSION_WRITE_PARTIAL_LIST": lambda v, link, m: v.missions.on_write_partial(link, m),
+        "MISSION_ACK": lambda v, link, m: v.missions.on_ack(link, m),
+        "RC_CHANNELS_OVERRIDE": lambda v, link, m: v.pilot_link.on_override(link, m),
+        "MANUAL_CONTROL": lambda v, link, m: v.pilot_link.on_manual_control(link, m),
         "SET_POSITION_TARGET_LOCAL_NED": setpoints.on_local_ned,
         "SET_POSITION_TARGET_GLOBAL_INT": setpoints.on_global_int,
         "SET_ATTITUDE_TARGET": setpoints.on_attitude_target,

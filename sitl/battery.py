@@ -86,6 +86,8 @@ class Battery:
     def step(self, omega: Sequence[float], k_tau: float, dt: float) -> None:
         """Draw the rotors' power at speeds ``omega`` [rad/s] for ``dt`` seconds."""
         power = rotor_power(omega, k_tau) / self.spec.efficiency  # W, electrical
+        if not math.isfinite(power):
+            power = 0.0  # a diverged plant (stopped at once by the fault check) draws nothing
         rest = self.resting_voltage
         # terminal V = rest - I·R and I = P/V: the root of R·I² - rest·I + P = 0
         r = self.spec.resistance

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quad_sitl.autopilot.flight import FlightController
+from quad_sitl.autopilot.mission import MissionFiles
 from quad_sitl.autopilot.params import ParameterSet
 from quad_sitl.mavlink_io.frames import Home
 from quad_sitl.mavlink_io.links import end_datagram
@@ -38,14 +39,18 @@ class Harness:
         client_sysid=255,
         wall_clock=None,
         signing=None,
+        state_dir=None,
     ):
         """``wall_clock`` defaults to simulated time: the harness runs at 1x by its own clock."""
         self.fc = FlightController(ParameterSet(params or {}))
         store = ParamStore(store_path) if store_path else None
         clock = wall_clock or (lambda: self.fc.t)
+        files = MissionFiles(state_dir, system_id) if state_dir is not None else None
         self.vehicle = MavlinkVehicle(
-            self.fc, system_id, Home(), store, wall_clock=clock, signing=signing
-        )
+            self.fc, system_id, Home(), store, wall_clock=clock, signing=signing,
+            mission_files=files,
+        )  # fmt: skip
+        self.vehicle.raise_errors = True
         self.link = MemoryLink(system_id)
         self.vehicle.add_link(self.link)
         self.client = M.MAVLink(None, srcSystem=client_sysid, srcComponent=190)

@@ -143,25 +143,40 @@ def test_mavsdk_health_param_arm_takeoff_move_land(vehicle):
     assert read_param_file(v.state_dir / "quad-sitl-sys1.parm")["POS_X_KP"] == 14.25
 
 
-def test_mavsdk_reads_the_mission_and_is_told_at_once_that_uploads_are_refused(vehicle):
-    v = vehicle("--quiet")
+def _mavsdk(script: str, *args, timeout: float = 200) -> dict:
     r = subprocess.run(
-        [sys.executable, str(CLIENTS / "mavsdk_mission.py"), str(v.port)],
+        [sys.executable, str(CLIENTS / script), *map(str, args)],
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=timeout,
     )
+    steps = {d["step"]: d for d in map(json.loads, filter(lambda s: s.startswith("{"),
+                                                           r.stdout.splitlines()))}  # fmt: skip
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
-    steps = {d["step"]: d for d in map(json.loads, filter(None, r.stdout.splitlines()))}
+    return steps
+
+
+def _deg_per_m() -> tuple[float, float]:
     home = Home()
-    (item,) = steps["downloaded"]["items"]
-    assert (item["seq"], item["frame"], item["command"]) == (0, 0, 16)
-    assert (item["x"], item["y"]) == (round(home.lat * 1e7), round(home.lon * 1e7))
-    assert item["z"] == pytest.approx(home.alt)
-    up = steps["uploaded"]
-    assert up["refused"] and "UNSUPPORTED" in up["error"]
-    assert up["seconds"] < 1.0  # refused, not timed out
-    assert "Missions not supported" in r.stderr  # MAVSDK logs the vehicle's STATUSTEXT
+    lat, lon, _ = home.geodetic(1.0, 1.0, 0.0)
+    return lat - home.lat, lon - home.lon
+
+
+def test_mavsdk_uploads_a_mission_and_a_fence_and_flies_the_mission(vehicle):
+    v = vehicle("--quiet", "--speedup", "3")
+    steps = _mavsdk("mavsdk_mission.py", v.port, *_deg_per_m())
+    got = steps["downloaded"]["items"]
+    assert [i[2] for i in got] == [16, 22, 16, 16, 20]  # home at 0, then what was sent
+    assert got[0][1] == 0 and got[0][3] == round(Home().lat * 1e7)
+    assert steps["uploaded"]["seconds"] < 2.0
+    assert steps["fence"]["commands"] == [5001] * 4 + [5004]  # polygon vertices, a circle
+    assert "MISSION" in steps["started"]["mode"]
+    progress = steps["finished"]["progress"]  # MAVSDK counts items from 1, home included
+    assert progress == [[1, 5], [2, 5], [3, 5], [4, 5], [5, 5]]
+    assert abs(steps["landed"]["north"]) < 0.5 and abs(steps["landed"]["east"]) < 0.5
+    stored = (v.state_dir / "quad-sitl-sys1.mission").read_text().splitlines()
+    assert stored[0] == "QGC WPL 110" and len(stored) == 6  # header, home, 4 items
+    assert len((v.state_dir / "quad-sitl-sys1.fence").read_text().splitlines()) == 7
 
 
 def test_signed_mavproxy_and_pymavlink_fly_unsigned_orders_are_refused(vehicle, tmp_path):

@@ -33,6 +33,11 @@ def test_heartbeat_identity_at_one_hertz():
     h.command(400, 1)
     hb = [m for m in h.run(1.0) if m.get_type() == "HEARTBEAT"][-1]
     assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == 4
+    # ArduCopter: STANDBY while landed (armed or not), ACTIVE once flying; QGroundControl
+    # reads "flying" from armed plus ACTIVE, so an armed vehicle on the pad is not flying.
+    assert hb.system_status == M.MAV_STATE_STANDBY
+    h.command(22, 0, 0, 0, 0, 0, 0, 5.0)
+    hb = [m for m in h.run(2.0) if m.get_type() == "HEARTBEAT"][-1]
     assert hb.system_status == M.MAV_STATE_ACTIVE
 
 
@@ -123,7 +128,10 @@ def test_targets_show_the_reference_being_tracked():
     )
     msgs = h.run(0.5)
     pt = [m for m in msgs if m.get_type() == "POSITION_TARGET_LOCAL_NED"]
-    assert 0.0 < pt[-1].x < 2.0  # the shaped reference, moving toward the setpoint
+    # ArduCopter reports the position target of its position submode, with its mask
+    assert (pt[-1].x, pt[-1].y, pt[-1].z) == pytest.approx((2.0, 0.0, -5.0))
+    assert pt[-1].type_mask == 0x0DF8
+    assert 0.0 < h.fc.snapshot().position_target[0] < 2.0  # the shaped reference, on its way
     at = [m for m in msgs if m.get_type() == "ATTITUDE_TARGET"][-1]
     assert at.q[2] < 0  # negative pitch reference (nose down to go north)
     so = [m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"][-1]
@@ -436,18 +444,22 @@ def test_local_ned_setpoints_accepted_and_refused_fields():
     h.take_off(5.0)
     h.received()
     assert _local(h, 2552) == []
-    assert h.fc.sim.reference.x == 1.0
-    assert any("cannot follow velocity" in t for t in _local(h, 0b110111000000, vel=(1, 0, 0)))
-    assert any("position fields ignored" in t for t in _local(h, 0b110111000111))
-    assert any("frame 8" in t for t in _local(h, 2552, frame=8))
-    assert any("non-finite" in t for t in _local(h, 2552, pos=(math.nan, 0, -5)))
-    assert any("yaw rate" in t for t in _local(h, 0b010111111000, yaw_rate=0.5))
-    assert h.fc.sim.reference.x == 1.0  # nothing refused reached the controller
-    assert h.vehicle.counters["rejected_setpoints"] == 5
+    assert h.fc.guided.submode == "pos"
+    assert _local(h, 0x0DC7, vel=(1, 0, 0)) == []  # velocity: flown now
+    assert h.fc.guided.submode == "vel"
+    assert any("frame 3" in t for t in _local(h, 2552, frame=3))
+    assert any("not finite" in t for t in _local(h, 2552, pos=(math.nan, 0, -5)))
+    assert any("needs velocity" in t for t in _local(h, 0x0C38))  # position + acceleration
+    assert any("no position" in t for t in _local(h, 0x0FFF))
+    assert any("force" in t for t in _local(h, 0x0E3F))  # FORCE with acceleration
+    assert any("above 1000" in t for t in _local(h, 0x0DC7, vel=(2000, 0, 0)))
+    assert h.vehicle.counters["rejected_setpoints"] == 6
+    assert h.fc.guided.submode == "hold"  # a refusal brakes and holds, as ArduCopter
     # LOCAL_OFFSET_NED is relative to the current position
     h.run(6.0)
+    y0 = h.fc.state[1]
     _local(h, 2552, frame=7, pos=(0.0, 2.0, 0.0))
-    assert h.fc.sim.reference.y == pytest.approx(-2.0, abs=0.02)  # 2 m east = -2 m west
+    assert h.fc.sim.reference.y == pytest.approx(y0 - 2.0, abs=0.02)  # 2 m east = -2 m west
 
 
 def test_setpoints_outside_guided_or_on_the_ground_are_refused():
@@ -499,7 +511,7 @@ def test_attitude_target_is_the_papers_attitude_step_with_altitude_held():
     assert att.pitch == pytest.approx(-0.2, abs=0.01)
     assert h.fc.state[2] == pytest.approx(10.0, abs=0.3)  # altitude held
     assert h.fc.state[6] > 1.0  # horizontal loop released: it accelerates north
-    h.send(h.mav.set_attitude_target_encode(0, 1, 1, 0, q, 0.3, 0, 0, 0.5))
+    h.send(h.mav.set_attitude_target_encode(0, 1, 1, 0b001, q, 0.3, 0, 0, 0.5))
     assert any("body rates" in t for t in h.texts())
 
 

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from quad_sitl.autopilot.flight import FlightController
+from quad_sitl.autopilot.mission import MissionFiles, parse_wpl
 from quad_sitl.autopilot.params import ParameterSet, parse_assignments, read_param_file
 from quad_sitl.mavlink_io import frames
 from quad_sitl.mavlink_io.links import Endpoint, UdpLink, parse_endpoint
@@ -21,7 +22,7 @@ from quad_sitl.mavlink_io.params_proto import ParamStore
 from quad_sitl.mavlink_io.server import Server
 from quad_sitl.mavlink_io.signing import Signing, read_key_file
 from quad_sitl.mavlink_io.tlog import TlogWriter
-from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
+from quad_sitl.mavlink_io.vehicle import STATUSTEXT_MAX, MavlinkVehicle
 from quad_sitl.sitl.errors import InputError
 
 GCS_PORT = 14550
@@ -84,6 +85,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="simulated seconds per wall second (default 1); 'max' runs as fast as "
         "possible. Timers a peer sees are simulated time at every speedup",
     )
+    p.add_argument(
+        "--mission",
+        metavar="FILE",
+        help="fly this QGC WPL 110 mission (MAVProxy's 'wp save' format); it replaces the "
+        "stored mission and is stored in --state-dir",
+    )
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--backend", choices=["python", "numba"], default="python")
 
@@ -109,9 +116,20 @@ def build(args: argparse.Namespace):
         raise InputError(f"--state-dir {state_dir} is not a directory")
     store = ParamStore(state_dir / f"quad-sitl-sys{sysid}.parm")
     saved, warning = store.load()
+    warnings = [warning] if warning else []
     params = ParameterSet(saved)
     if args.params:
-        params.update(read_param_file(args.params))
+        notes: list[str] = []
+        params.update(read_param_file(args.params, notes))
+        warnings += notes
+    mission_items = None
+    if args.mission:
+        path = Path(args.mission)
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"--mission {path}: cannot be read: {exc}") from None
+        mission_items = parse_wpl(text, str(path))  # InputError names the line
     params.update(parse_assignments(args.set))
     airframe = load_airframe(args.airframe) if args.airframe else Airframe()
     fc = FlightController(params, airframe, backend=args.backend)
@@ -133,10 +151,16 @@ def build(args: argparse.Namespace):
             link.close()
         raise InputError(f"cannot open {e if len(links) < len(outs + listens) else 'the log'}: "
                          f"{exc}") from None  # fmt: skip
-    vehicle = MavlinkVehicle(fc, sysid, home, store, recorder, signing=signing)
+    files = MissionFiles(state_dir, sysid)
+    vehicle = MavlinkVehicle(fc, sysid, home, store, recorder, signing=signing,
+                             mission_files=files)  # fmt: skip
+    warnings += vehicle.load_warnings
+    if mission_items is not None:
+        vehicle.missions.replace_mission(mission_items)
     server = Server(vehicle, links, parse_speedup(args.speedup))
-    if warning:
-        vehicle.statustext(warning, "warning")
+    warning = "; ".join(warnings) if warnings else None
+    for text in warnings:
+        vehicle.statustext(text[:STATUSTEXT_MAX], "warning")
     return server, vehicle, outs, listens, warning, recorder, store
 
 

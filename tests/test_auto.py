@@ -1,0 +1,217 @@
+"""AUTO flies uploaded missions as ArduCopter does, through the in-memory MAVLink vehicle."""
+
+import itertools
+import math
+
+import pytest
+from quad_sitl.autopilot.mission import Item
+
+from tests.mavlink_harness import Harness, M
+from tests.test_mission import FENCE, HOME, RALLY, REL, _only, takeoff, upload, wp
+
+AUTO, GUIDED, LOITER = 3, 4, 5
+ACCEPTED = M.MAV_RESULT_ACCEPTED
+
+
+def _armed_in_guided(h):
+    assert h.command(176, 1, GUIDED)[0].result == ACCEPTED
+    assert h.command(400, 1)[0].result == ACCEPTED
+
+
+def _ne(h):
+    x = h.fc.state
+    return x[0], -x[1], x[2]
+
+
+def _fly(h, seconds, until=None, step=0.5):
+    msgs = []
+    for _ in range(round(seconds / step)):
+        msgs += h.run(step)
+        if until is not None and until():
+            break
+    return msgs
+
+
+def test_a_mission_is_flown_from_takeoff_to_landing_at_home():
+    h = Harness()
+    items = [
+        takeoff(10.0),  # 1
+        wp(30.0, 0.0, 10.0, hold=2.0),  # 2: hold 2 s there
+        wp(30.0, 20.0, 12.0),  # 3: passed through (no hold, a waypoint next)
+        wp(0.0, 20.0, 12.0),  # 4
+        Item(177, 2, 3, 1),  # 5: DO_JUMP to 3, once
+        Item(19, REL, 3.0, 0, 0, 0, 0, 0, 12.0),  # 6: LOITER_TIME 3 s here (lat/lon 0)
+        Item(20, REL),  # 7: RTL
+    ]
+    assert _only(upload(h, items), "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    _armed_in_guided(h)
+    h.received()
+    assert h.command(M.MAV_CMD_MISSION_START)[0].result == ACCEPTED
+    assert h.fc.mode.value == AUTO
+    msgs = _fly(h, 200.0, until=lambda: not h.fc.armed)
+    texts = h.texts(msgs)
+    reached = [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"]
+    # DO_JUMP is taken while looking for the next command: no item reached of its own
+    assert reached == [1, 2, 3, 4, 3, 4, 6, 7]  # jumped back once
+    assert "Mission: 2 WP" in texts and "Reached command #2" in texts
+    assert not h.fc.armed  # landed at home and disarmed (DISARM_DELAY)
+    n, e, z = _ne(h)
+    assert math.hypot(n, e) < 0.5 and z < 0.05
+    mc = [m for m in msgs if m.get_type() == "MISSION_CURRENT"][-1]
+    assert mc.mission_state == M.MISSION_STATE_COMPLETE
+
+
+def test_the_vehicle_holds_the_waypoint_for_its_hold_time_and_passes_through_without():
+    h = Harness()
+    upload(h, [takeoff(8.0), wp(20.0, 0.0, 8.0, hold=4.0), wp(20.0, 20.0, 8.0),
+               wp(40.0, 20.0, 8.0), Item(17, REL, z=8.0)])  # fmt: skip
+    _armed_in_guided(h)
+    h.command(M.MAV_CMD_MISSION_START)
+    speeds_at_3 = []
+    while h.fc.mission.current <= 3 and h.fc.t < 120:
+        h.run(0.1)
+        x = h.fc.state
+        if h.fc.mission.current == 2 and math.hypot(x[0] - 20, x[1]) < 0.3:
+            speeds_at_3.append(-1.0)  # at the held waypoint
+        if h.fc.mission.current == 3:
+            d = math.hypot(x[0] - 20.0, x[1] + 20.0)
+            if d < 2.5:
+                speeds_at_3.append(math.hypot(x[6], x[7]))
+    assert speeds_at_3.count(-1.0) >= 30  # at least 3 s of 0.1 s samples at waypoint 2
+    assert max(s for s in speeds_at_3 if s >= 0) > 2.0  # still moving through waypoint 3
+    _fly(h, 30.0)
+    assert h.fc.mission.current == 5  # LOITER_UNLIM: there for ever
+    n, e, _ = _ne(h)
+    assert (n, e) == pytest.approx((40.0, 20.0), abs=0.3)
+
+
+def test_auto_on_the_ground_needs_a_takeoff_first_and_a_mission():
+    h = Harness()
+    _armed_in_guided(h)
+    h.send(h.mav.command_long_encode(1, 1, 176, 0, 1, AUTO, 0, 0, 0, 0, 0))
+    msgs = h.received()
+    assert _only(msgs, "COMMAND_ACK").result == M.MAV_RESULT_FAILED
+    assert any("mission is empty" in t for t in h.texts(msgs))
+    upload(h, [wp(5.0, 0.0, 5.0)])
+    h.send(h.mav.command_long_encode(1, 1, 176, 0, 1, AUTO, 0, 0, 0, 0, 0))
+    msgs = h.received()
+    assert _only(msgs, "COMMAND_ACK").result == M.MAV_RESULT_FAILED
+    assert any("Missing Takeoff Cmd" in t for t in h.texts(msgs))
+    assert h.fc.mode.value == GUIDED
+
+
+def test_mode_auto_in_the_air_and_loiter_turns_with_radius_and_direction():
+    h = Harness()
+    h.take_off(10.0)
+    upload(h, [wp(0.0, 0.0, 10.0), Item(18, REL, 1.0, 0, -8.0, 0, 0, 0, 10.0), Item(17, REL)])
+    assert h.command(176, 1, AUTO)[0].result == ACCEPTED
+    angles = []
+    for _ in range(400):
+        h.run(0.25)
+        if h.fc.mission.current == 2:
+            n, e, _ = _ne(h)
+            if math.hypot(n, e) > 6.0:
+                angles.append(math.atan2(e, n))
+        if h.fc.mission.current == 3:
+            break
+    assert h.fc.mission.current == 3  # one turn done
+    radii = []
+    assert len(angles) > 10
+    turn = sum(math.remainder(b - a, math.tau) for a, b in itertools.pairwise(angles))
+    assert turn < -1.5 * math.pi  # counter-clockwise seen from above: east to north is negative
+    n, e, _ = _ne(h)
+    radii.append(math.hypot(n, e))
+    assert radii[0] == pytest.approx(8.0, abs=1.0)
+
+
+def test_do_change_speed_and_mission_start_while_flying():
+    h = Harness()
+    h.take_off(10.0)
+    upload(h, [wp(0, 0, 10), Item(178, 2, 1, 2.0), wp(60.0, 0.0, 10.0)])
+    assert h.command(M.MAV_CMD_MISSION_START)[0].result == ACCEPTED
+    h.run(15.0)
+    assert abs(h.fc.state[6]) == pytest.approx(2.0, abs=0.15)  # at DO_CHANGE_SPEED's 2 m/s
+    assert h.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 5.0)[0].result == ACCEPTED
+    h.run(5.0)
+    assert abs(h.fc.state[6]) == pytest.approx(5.0, abs=0.3)
+
+
+def test_clear_is_refused_while_the_mission_runs():
+    h = Harness()
+    h.take_off(5.0)
+    upload(h, [wp(0, 0, 5), wp(30.0, 0.0, 5.0)])
+    h.command(176, 1, AUTO)
+    h.run(1.0)
+    h.received()
+    h.send(h.mav.mission_clear_all_encode(1, 1, 0))
+    msgs = h.received()
+    assert _only(msgs, "MISSION_ACK").type == M.MAV_MISSION_DENIED
+    assert any("mission is running" in t for t in h.texts(msgs))
+    assert len(h.fc.mission.items) == 2
+
+
+def test_a_new_upload_while_flying_auto_takes_over_and_the_old_one_flies_until_then():
+    h = Harness()
+    h.take_off(5.0)
+    upload(h, [wp(0, 0, 5), wp(30.0, 0.0, 5.0), Item(17, REL)])
+    h.command(176, 1, AUTO)
+    h.run(3.0)
+    h.send(h.mav.mission_count_encode(1, 1, 4, 0))  # an upload starts and stops half-way
+    h.run(12.0)
+    assert h.fc.mission.current >= 2 and h.fc.state[0] > 10.0  # the old mission flew on
+    # ArduPilot keeps the current item's number across an upload: the new list at that place
+    upload(h, [wp(0.0, 15.0, 5.0)] * 3 + [Item(17, REL)])
+    h.run(12.0)
+    assert _ne(h)[1] > 5.0  # now flying the new one
+
+
+def test_rtl_returns_to_the_nearest_rally_point():
+    h = Harness()
+    h.take_off(10.0)
+    lat, lon, _ = HOME.geodetic(40.0, 0.0, 0.0)
+    far_lat, far_lon, _ = HOME.geodetic(-200.0, 0.0, 0.0)
+    rally = [Item(5100, REL, x=lat, y=lon, z=10.0), Item(5100, REL, x=far_lat, y=far_lon, z=10.0)]
+    assert _only(upload(h, rally, RALLY), "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    h.send(h.mav.set_position_target_local_ned_encode(0, 1, 1, 1, 0x0DF8, 25.0, 0, -10.0, 0, 0,
+                                                      0, 0, 0, 0, 0, 0))  # fmt: skip
+    h.run(10.0)
+    assert h.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)[0].result == ACCEPTED
+    _fly(h, 60.0, until=lambda: not h.fc.flying)
+    n, e, _ = _ne(h)
+    assert (n, e) == pytest.approx((40.0, 0.0), abs=0.5)
+
+
+def test_a_fence_polygon_refuses_targets_outside_and_its_breach_runs_the_action():
+    h = Harness({"FENCE_ENABLE": 1, "FENCE_TYPE": 4, "FENCE_ACTION": 1})
+    corners = [(-20, -20), (-20, 20), (20, 20), (20, -20)]
+    fence = []
+    for n, e in corners:
+        lat, lon, _ = HOME.geodetic(n, e, 0.0)
+        fence.append(Item(5001, 0, 4.0, x=lat, y=lon))
+    assert _only(upload(h, fence, FENCE), "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    h.take_off(5.0)
+    h.send(h.mav.set_position_target_local_ned_encode(0, 1, 1, 1, 0x0DF8, 40.0, 0, -5.0, 0, 0,
+                                                      0, 0, 0, 0, 0, 0))  # fmt: skip
+    assert any("fence" in t.lower() for t in h.texts())
+    assert h.fc.state[0] < 1.0
+    # a velocity, renewed each second as dronekit sends it, carries it out; the breach
+    # action (RTL) brings it back
+    msgs = []
+    for _ in range(8):
+        h.send(h.mav.set_position_target_local_ned_encode(0, 1, 1, 1, 0x0DC7, 0, 0, 0, 5.0, 0, 0,
+                                                          0, 0, 0, 0, 0))  # fmt: skip
+        msgs += h.run(1.0)
+    assert any("fence" in t.lower() for t in h.texts(msgs))
+    assert h.fc.mode.name == "RTL"
+    _fly(h, 40.0, until=lambda: not h.fc.flying)
+    assert math.hypot(*_ne(h)[:2]) < 0.5
+
+
+def test_a_waypoint_without_hold_before_rtl_stops_there_then_returns():
+    h = Harness()
+    h.take_off(5.0)
+    upload(h, [takeoff(5.0), wp(6.0, 0.0, 5.0), Item(20, REL)])  # no waypoint after 2
+    assert h.command(176, 1, AUTO)[0].result == ACCEPTED
+    msgs = _fly(h, 80.0, until=lambda: not h.fc.armed)
+    assert [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"] == [1, 2, 3]
+    assert math.hypot(*_ne(h)[:2]) < 0.5

@@ -146,6 +146,7 @@ class Mission:
         self.current = 1  # seq of the command AUTO runs (or resumes)
         self.jumps: dict[int, int] = {}  # DO_JUMP seq -> times jumped
         self.complete = False
+        self.pointer_set = False  # the pointer was moved: AUTO starts there, as ArduPilot
 
     def lists(self) -> dict[int, list[Item]]:
         return {MISSION: self.items, FENCE: self.fence, RALLY: self.rally}
@@ -182,12 +183,14 @@ class Mission:
         self.current = 1
         self.jumps = {}
         self.complete = False
+        self.pointer_set = False
 
     def set_current(self, seq: int) -> bool:
         if not 1 <= seq <= len(self.items):
             return False
         self.current = seq
         self.complete = False
+        self.pointer_set = True
         return True
 
     def item(self, seq: int) -> Item:

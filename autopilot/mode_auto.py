@@ -112,7 +112,8 @@ class Auto(FlightMode):
         m = fc.mission
         if not m.items:
             return "Auto: mission is empty"
-        if fc.params["MIS_RESTART"] or m.complete or not self.started:
+        # MIS_RESTART 1 starts over; 0 resumes where it left, or where the pointer was moved
+        if fc.params["MIS_RESTART"] or m.complete or not (self.started or m.pointer_set):
             m.restart()
         if fc.armed and not fc.flying:
             first = self._next_nav(m.current, dry=True)

@@ -215,3 +215,105 @@ def test_a_waypoint_without_hold_before_rtl_stops_there_then_returns():
     msgs = _fly(h, 80.0, until=lambda: not h.fc.armed)
     assert [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"] == [1, 2, 3]
     assert math.hypot(*_ne(h)[:2]) < 0.5
+
+
+def _fly_recording(h, seconds, until=None):
+    """Fly in 0.1 s steps; (t of each "Reached command #N", all messages)."""
+    times, msgs = {}, []
+    for _ in range(round(seconds / 0.1)):
+        got = h.run(0.1)
+        msgs += got
+        for m in got:
+            if m.get_type() == "MISSION_ITEM_REACHED":
+                times.setdefault(m.seq, (h.fc.t, _ne(h), heading(h)))
+        if until is not None and until():
+            break
+    return times, msgs
+
+
+def heading(h):
+    return math.degrees(math.remainder(-h.fc.state[5], math.tau)) % 360.0  # MAVLink's, 0..360
+
+
+def test_conditions_delays_roi_home_and_land_at_a_position():
+    h = Harness()
+    roi_lat, roi_lon, _ = HOME.geodetic(10.0, 20.0, 0.0)
+    land_lat, land_lon, _ = HOME.geodetic(-6.0, 4.0, 0.0)
+    items = [
+        takeoff(10.0),  # 1
+        Item(115, 2, 90.0, 20.0, 1.0, 0.0),  # 2: CONDITION_YAW to 90 (absolute)
+        wp(10.0, 0.0, 10.0, hold=1.0),  # 3
+        Item(112, 2, 2.0),  # 4: CONDITION_DELAY 2 s, holding back 5
+        Item(178, 2, 1, 2.0),  # 5: DO_CHANGE_SPEED 2 m/s, after the delay
+        Item(93, 2, 3.0, -1, -1, -1),  # 6: NAV_DELAY 3 s
+        Item(195, REL, x=roi_lat, y=roi_lon, z=0.0),  # 7: DO_SET_ROI_LOCATION
+        wp(-6.0, 4.0, 10.0),  # 8: flown facing the ROI
+        Item(114, 2, 4.0),  # 9: CONDITION_DISTANCE 4 m from the next waypoint
+        Item(197, 2),  # 10: DO_SET_ROI_NONE
+        Item(183, 2, 5, 1500),  # 11: DO_SET_SERVO: stored, not flown here
+        Item(179, 2, 1.0),  # 12: DO_SET_HOME here
+        Item(21, REL, x=land_lat, y=land_lon),  # 13: NAV_LAND at a position
+    ]
+    assert _only(upload(h, items), "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    _armed_in_guided(h)
+    h.command(M.MAV_CMD_MISSION_START)
+    times, msgs = _fly_recording(h, 150.0, until=lambda: not h.fc.armed)
+    texts = h.texts(msgs)
+    assert sorted(times) == [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 13]
+    assert "Skipping invalid cmd #11" in texts and "Home set" in texts
+    assert times[2][2] == pytest.approx(90.0, abs=3.0)  # CONDITION_YAW met at 90°
+    # commands after a nav command start with it (ArduPilot's): the delay runs from the start
+    # of nav 3, which began when the takeoff (1) was reached, and holds DO 5 back until then
+    assert times[5][0] - times[4][0] < 0.2 and times[4][0] - times[1][0] >= 1.9
+    assert times[6][0] - times[3][0] >= 3.0  # NAV_DELAY held 3 s
+    assert times[8][1][:2] == pytest.approx((-6.0, 4.0), abs=2.0)  # within WPNAV_RADIUS
+    n, e = times[9][1][:2]  # CONDITION_DISTANCE met 4 m out: the ROI still on until 10
+    assert math.hypot(n + 6.0, e - 4.0) == pytest.approx(4.0, abs=0.3)
+    bearing = math.degrees(math.atan2(20.0 - e, 10.0 - n)) % 360.0
+    # facing the ROI, a few degrees behind as the bearing turns under the moving vehicle
+    assert abs(math.remainder(times[9][2] - bearing, 360.0)) < 5.0
+    assert not h.fc.armed and (_ne(h)[0], _ne(h)[1]) == pytest.approx((-6.0, 4.0), abs=0.3)
+    # DO_SET_HOME ran right after the condition, 4 m before the waypoint: home is there
+    assert (h.fc.home[0], -h.fc.home[1]) == pytest.approx((n, e), abs=0.3)
+
+
+def test_do_jump_forever_and_the_end_of_a_mission_while_flying():
+    h = Harness()
+    h.take_off(6.0)
+    upload(h, [wp(0, 0, 6), wp(5.0, 0.0, 6.0), wp(0.0, 0.0, 6.0), Item(177, 2, 2, -1)])
+    h.command(176, 1, AUTO)
+    _, msgs = _fly_recording(h, 40.0)
+    reached = [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached.count(2) >= 3  # jumping for ever
+    assert h.fc.mode.value == AUTO and not h.fc.mission.complete
+    upload(h, [wp(0, 0, 6), wp(3.0, 3.0, 6.0)])  # a mission that ends: loiter where it is
+    h.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 2)
+    _, msgs = _fly_recording(h, 20.0, until=lambda: h.fc.mission.complete)
+    assert "Mission complete" in h.texts(msgs + h.run(0.5))
+    h.run(5.0)
+    assert h.fc.armed and h.fc.flying
+    assert (_ne(h)[0], _ne(h)[1]) == pytest.approx((3.0, 3.0), abs=0.3)
+
+
+@pytest.mark.parametrize("restart", [0, 1])
+def test_leaving_auto_and_coming_back_resumes_or_restarts(restart):
+    h = Harness({"MIS_RESTART": restart})
+    h.take_off(6.0)
+    upload(h, [wp(0, 0, 6), wp(8.0, 0.0, 6.0), wp(8.0, 8.0, 6.0), Item(17, REL)])
+    h.command(176, 1, AUTO)
+    _fly_recording(h, 30.0, until=lambda: h.fc.mission.current == 3)
+    h.command(176, 1, GUIDED)
+    h.run(2.0)
+    h.command(176, 1, AUTO)
+    h.run(0.5)
+    assert h.fc.mission.current == (1 if restart else 3)
+
+
+def test_a_pointer_moved_before_auto_is_where_the_mission_starts():
+    h = Harness()
+    h.take_off(6.0)
+    upload(h, [wp(0, 0, 6), wp(8.0, 0.0, 6.0), wp(8.0, 8.0, 6.0), Item(17, REL)])
+    assert h.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 3)[0].result == ACCEPTED
+    h.command(176, 1, AUTO)
+    _, msgs = _fly_recording(h, 20.0, until=lambda: h.fc.mission.current == 4)
+    assert [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"] == [3]

@@ -54,15 +54,21 @@ def test_mavsdk_offboard_velocity_and_manual_control(vehicle):
     assert ned["worst_error"] < 0.1 * ned["speed"]  # within 10 % of the commanded speed
     assert steps["velocity_body"]["worst_error"] < 0.15  # 10 % of 1.5 m/s, forward is east
     assert steps["position_velocity"]["error"] < 0.1
+    ended = steps["stream_ended"]  # MAVSDK's offboard stop selects HOLD (LOITER): it stops
+    assert ended["mode_after"] == "HOLD" and ended["speed_6s"] < 0.05
     m = steps["manual"]
     assert m["alt_mode"] == "ALTCTL" and m["pos_mode"] == "POSCTL"  # ALT_HOLD, POSHOLD
     assert m["climbed"] > 2.0 and m["forward"] > 5.0
+    assert m["held_drift"] < 0.1  # sticks centred in POSHOLD: it holds where it stopped
     assert "landed" in steps
 
 
 def test_mavproxy_missions_fence_velocity_and_rc(vehicle, tmp_path):
     v = vehicle("--quiet", "--speedup", "2")
-    (tmp_path / "plan.txt").write_text(_wpl(PLAN))
+    plan = [(3, 22, 0, 0, 0, 5), (3, 16, 0, 10, 0, 5), (3, 16, 0, 10, 10, 6),
+            (3, 19, 2, 0, 0, 6), (2, 177, 2, 0, 0, 0), (3, 20, 0, 0, 0, 0)]  # fmt: skip
+    text = _wpl(plan).replace("\t177\t2\t0\t0\t0", "\t177\t2\t1\t0\t0")  # jump once
+    (tmp_path / "plan.txt").write_text(text)
     corners = [(-50, -50), (-50, 50), (50, 50), (50, -50)]
     fence = ["QGC WPL 110"]  # MAVProxy's fence files: every line an item, from 0
     for i, (n, e) in enumerate(corners):
@@ -76,7 +82,7 @@ def test_mavproxy_missions_fence_velocity_and_rc(vehicle, tmp_path):
         mp.wait(r"Flight plan received", 10)
         mp.wait(r"MISSION_ACK: TYPE_MISSION: ACCEPTED", 5)
         mp.send("wp list")
-        mp.wait(r"Saved 5 waypoints", 10)
+        mp.wait(r"Saved 7 waypoints", 10)
         mp.send(f"fence load {tmp_path / 'fence.txt'}")
         mp.wait(r"MISSION_ACK: TYPE_FENCE: ACCEPTED", 10)
         stored = (v.state_dir / "quad-sitl-sys1.fence").read_text().splitlines()
@@ -88,27 +94,38 @@ def test_mavproxy_missions_fence_velocity_and_rc(vehicle, tmp_path):
         time.sleep(1.0)
         mp.send("takeoff 5")
         mp.wait(r"NAV_TAKEOFF: ACCEPTED", 10)
-        z = mp.poll_position("z", lambda z: z < -4.9)
-        assert z < -4.9
+        assert mp.poll_position("z", lambda z: z < -4.9) < -4.9
         for _ in range(3):  # MAVProxy's velocity: BODY_NED, velocity only (mask 4039)
             mp.send("velocity 1 0 0")
             time.sleep(0.5)
-        x = mp.poll_position("x", lambda x: x > 1.0, timeout=10)
-        assert x > 1.0
+        assert mp.poll_position("x", lambda x: x > 1.0, timeout=10) > 1.0
+        # sticks: STABILIZE with mid throttle (hover), roll right flies east
+        mp.send("rc 3 1500")
+        mp.send("mode stabilize")
+        mp.wait(r"Mode STABILIZE", 10)
+        mp.send("rc 1 1700")
+        y = mp.poll_position("y", lambda y: y > 3.0, timeout=15)
+        assert y > 3.0, f"rc 1 1700 in STABILIZE did not fly east: y {y}"
+        mp.send("rc 1 1500")
         mp.send("mode alt_hold")
         mp.wait(r"Mode ALT_HOLD", 10)
-        mp.send("rc 3 1900")  # throttle only: the other sticks rest centred
-        z = mp.poll_position("z", lambda z: z < -7.0, timeout=15)
-        assert z < -7.0, f"rc 3 1900 in ALT_HOLD did not climb: z {z}"
+        mp.send("rc 3 1900")  # throttle up: climb
+        z = mp.poll_position("z", lambda z: z < -8.0, timeout=15)
+        assert z < -8.0, f"rc 3 1900 in ALT_HOLD did not climb: z {z}"
         mp.send("rc 3 1500")
-        mp.send("mode auto")
-        mp.wait(r"Mission: \d+ WP", 10)
-        mp.send("wp set 3")
+        mp.send("mode guided")
+        mp.wait(r"Mode GUIDED \(was ALT_HOLD\)", 10)
+        mp.send("rc 3 0")  # overrides released: the mission flies without sticks
+        mp.send("wp set 2")
         mp.wait(r"DO_SET_MISSION_CURRENT: ACCEPTED", 10)
-        mp.wait(r"Reached command #3", 60)
-        mp.wait(r"Mission: 4 RTL", 10)
-        mp.send("rc 3 0")
-        mp.wait(r"Landed, disarming|DISARMED", 90)
+        start = len(mp.lines)
+        mp.send("mode auto")
+        mp.wait(r"Landed, disarming", 120)
+        mp.wait(r"Mission complete", 10)  # RTL is complete once landed
+        reached = [int(m.group(1)) for _, line in mp.lines[start:]
+                   if (m := re.search(r"Reached command #(\d+)", line))]  # fmt: skip
+        assert reached == [2, 3, 4, 2, 3, 4, 6], reached  # jumped back once, no item for 5
+        assert abs(mp.poll_position("x", lambda x: abs(x) < 0.5, timeout=5)) < 0.5  # home
     finally:
         mp.close()
 

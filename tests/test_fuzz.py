@@ -49,11 +49,19 @@ def hostile_message(draw):
                 "stream",
                 "mode",
                 "ftp",
+                "rc",
+                "manual",
+                "mission_count",
+                "mission_item",
+                "mission_item_float",
+                "mission_request",
+                "mission_misc",
             ]
         )
     )
     f = [draw(weird) for _ in range(16)]
-    cmd = draw(st.sampled_from([400, 22, 21, 20, 176, 192, 511, 512, 520, 410, 246, 12345]))
+    cmd = draw(st.sampled_from([400, 22, 21, 20, 176, 192, 511, 512, 520, 410, 246, 12345, 300,
+                                224, 178, 115, 179]))  # fmt: skip
     if kind == "cmd":
         return c.command_long_encode(ts, tc, cmd, draw(small_int), *f[:7])
     if kind == "cmd_int":
@@ -69,10 +77,50 @@ def hostile_message(draw):
             draw(st.integers(-(2**31), 2**31 - 1)),
             f[4],
         )
+    # the masks clients send, and any other; the frames ArduCopter takes, and any other
+    mask = draw(st.one_of(st.sampled_from(CLIENT_MASKS), st.integers(0, 65535)))
+    frame = draw(st.one_of(st.sampled_from([1, 7, 8, 9, 0, 3, 5, 6]), small_int))
+    i32 = st.integers(-(2**31), 2**31 - 1)
     if kind == "local":
-        return c.set_position_target_local_ned_encode(
-            0, ts, tc, draw(small_int), draw(st.integers(0, 65535)), *f[:11]
-        )
+        return c.set_position_target_local_ned_encode(0, ts, tc, frame, mask, *f[:11])
+    if kind == "rc":
+        pwm = st.one_of(st.sampled_from([0, 65535, 65534, 799, 800, 1500, 2200, 2201]),
+                        st.integers(0, 65535))  # fmt: skip
+        return c.rc_channels_override_encode(ts, tc, *[draw(pwm) for _ in range(18)])
+    if kind == "manual":
+        axis = st.one_of(st.sampled_from([-1001, -1000, 0, 1000, 1001, 32767, -32768]),
+                         st.integers(-32768, 32767))  # fmt: skip
+        return c.manual_control_encode(ts, draw(axis), draw(axis), draw(axis), draw(axis),
+                                       draw(st.integers(0, 65535)))  # fmt: skip
+    kind_list = draw(st.sampled_from([0, 1, 2, 3, 255]))
+    if kind == "mission_count":
+        return c.mission_count_encode(ts, tc, draw(st.integers(0, 65535)), kind_list)
+    if kind == "mission_item":
+        return c.mission_item_int_encode(ts, tc, draw(st.integers(0, 8)), frame,
+                                         draw(st.sampled_from(MISSION_COMMANDS)),
+                                         draw(st.sampled_from([0, 1, 2, 3])), draw(small_int),
+                                         *f[:4], draw(i32), draw(i32), f[4], kind_list)  # fmt: skip
+    if kind == "mission_item_float":
+        return c.mission_item_encode(ts, tc, draw(st.integers(0, 8)), frame,
+                                     draw(st.sampled_from(MISSION_COMMANDS)),
+                                     draw(st.sampled_from([0, 1, 2, 3])), draw(small_int),
+                                     *f[:7], kind_list)  # fmt: skip
+    if kind == "mission_request":
+        return c.mission_request_int_encode(ts, tc, draw(st.integers(0, 65535)), kind_list)
+    if kind == "mission_misc":
+        which = draw(st.sampled_from(["clear", "current", "partial", "ack", "list"]))
+        seq = draw(st.integers(-1, 65535))
+        if which == "clear":
+            return c.mission_clear_all_encode(ts, tc, kind_list)
+        if which == "current":
+            return c.mission_set_current_encode(ts, tc, max(seq, 0))
+        if which == "partial":
+            return c.mission_write_partial_list_encode(ts, tc, draw(st.integers(-32768, 32767)),
+                                                       draw(st.integers(-32768, 32767)),
+                                                       kind_list)  # fmt: skip
+        if which == "ack":
+            return c.mission_ack_encode(ts, tc, draw(small_int), kind_list)
+        return c.mission_request_list_encode(ts, tc, kind_list)
     if kind == "global":
         return c.set_position_target_global_int_encode(
             0,
@@ -104,6 +152,10 @@ def hostile_message(draw):
     return c.file_transfer_protocol_encode(0, ts, tc, [draw(small_int) for _ in range(251)])
 
 
+CLIENT_MASKS = [0x0DF8, 0x0FF8, 0x09F8, 0x0FC7, 0x09C7, 0x05C7, 0x09C0, 0x0C3F, 0x0000, 0x0C07,
+                0xFFF8, 0x0C38, 0x0E3F]  # fmt: skip
+MISSION_COMMANDS = [16, 17, 18, 19, 20, 21, 22, 93, 112, 114, 115, 177, 178, 179, 195, 197,
+                    5000, 5001, 5002, 5003, 5004, 5100, 9999]  # fmt: skip
 HOVER = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -127,8 +179,10 @@ def test_hostile_messages_never_reach_the_controllers(msgs):
     h.run(0.01)
     h.received()
     ref = h.fc.sim.reference
-    for v in (ref.x, ref.y, ref.z, ref.psi, ref.phi, ref.theta):
+    for v in (ref.x, ref.y, ref.z, ref.psi, ref.phi, ref.theta, ref.vx, ref.vy, ref.vz,
+              ref.psi_rate):  # fmt: skip
         assert math.isfinite(v)
+    assert math.isfinite(ref.thrust)
     for name, value in h.fc.params.items():
         s = SPECS[name]
         assert math.isfinite(value) and s.minimum <= value <= s.maximum, name

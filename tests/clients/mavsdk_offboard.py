@@ -95,7 +95,17 @@ async def main(port: int) -> None:
         report("position_velocity", error=math.dist(
             (there.position.north_m, there.position.east_m, there.position.down_m),
             (target.north_m, target.east_m, target.down_m)))  # fmt: skip
+        # the stream ends: GUID_TIMEOUT (3 s) later the velocity command stops
+        await hold(lambda: off.set_velocity_ned(VelocityNedYaw(2.0, 0.0, 0.0, 0.0)), 3.0)
         await off.stop()
+        mode = await first(tel.subscribe_flight_mode(), lambda m: True, 5)
+        await asyncio.sleep(1.0)
+        moving = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
+        await asyncio.sleep(5.0)
+        still = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
+        report("stream_ended", mode_after=name(mode),
+               speed_1s=math.hypot(moving.velocity.north_m_s, moving.velocity.east_m_s),
+               speed_6s=math.hypot(still.velocity.north_m_s, still.velocity.east_m_s))  # fmt: skip
 
         # manual control: inputs first, then the mode (MAVSDK's order)
         await hold(lambda: man.set_manual_control_input(0.0, 0.0, 0.5, 0.0), 1.0)
@@ -110,8 +120,14 @@ async def main(port: int) -> None:
         n0 = (await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)).position
         await hold(lambda: man.set_manual_control_input(1.0, 0.0, 0.5, 0.0), 3.0)  # forward
         n1 = (await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)).position
+        await hold(lambda: man.set_manual_control_input(0.0, 0.0, 0.5, 0.0), 8.0)  # let go
+        a = (await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)).position
+        await hold(lambda: man.set_manual_control_input(0.0, 0.0, 0.5, 0.0), 2.0)
+        b = (await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)).position
         report("manual", alt_mode=name(alt_mode), climbed=z1 - z0, pos_mode=name(pos_mode),
-               forward=n1.north_m - n0.north_m)  # fmt: skip
+               forward=n1.north_m - n0.north_m,
+               held_drift=math.dist((a.north_m, a.east_m, a.down_m),
+                                    (b.north_m, b.east_m, b.down_m)))  # fmt: skip
         await act.land()
         await first(tel.subscribe_armed(), lambda a: not a, 60)
         report("landed")

@@ -38,6 +38,7 @@ class Gcs:
         self.seen: dict[str, float] = {}
         self.errors: list[str] = []  # STATUSTEXT at ERROR or worse: QGC's console and pop-ups
         self.texts: list[str] = []
+        self.param_types: dict[str, int] = {}
         self.t0 = time.monotonic()
 
     def pump(self, seconds: float = 0.0, until=None, kind: str | None = None):
@@ -120,6 +121,7 @@ def download_params(g: Gcs) -> dict[str, float]:
     def take(m):
         count[0] = m.param_count
         values[m.param_id] = m.param_value
+        g.param_types[m.param_id] = m.param_type
         return len(values) == m.param_count
 
     t = time.monotonic()
@@ -192,8 +194,25 @@ def parameter_checks(p: dict[str, float]) -> None:
         check(f"unit_{name}", p.get(name) == want, f"{p.get(name)} (want {want})")
 
 
+def param_set_checks(g: Gcs, p: dict[str, float]) -> None:
+    """QGC needs the PARAM_VALUE echo of a PARAM_SET (same name, type, value) within 1 s."""
+    for name, value in (("WPNAV_SPEED", 800.0), ("FS_GCS_ENABLE", 1.0),
+                        ("WPNAV_SPEED", p["WPNAV_SPEED"])):  # fmt: skip
+        t = time.monotonic()
+        kind = g.param_types[name]  # QGC sets with the type the list gave
+        g.m.mav.param_set_send(1, 1, name.encode(), value, kind)
+        echo = g.pump(1.0, lambda m, n=name: m.param_id == n, "PARAM_VALUE")
+        ok = echo is not None and echo.param_value == value and echo.param_type == kind
+        check(f"param_set_echo_{name}", ok and time.monotonic() - t < 1.0,
+              "" if echo is None else f"{echo.param_value} type {echo.param_type}")  # fmt: skip
+    g.m.mav.param_set_send(1, 1, b"FS_GCS_ENABLE", p["FS_GCS_ENABLE"],
+                           g.param_types["FS_GCS_ENABLE"])  # fmt: skip
+    g.pump(0.5)
+
+
 def stream_checks(g: Gcs) -> None:
-    g.pump(3.0)
+    # QGC re-requests its streams while BATTERY_STATUS or HOME_POSITION is 10 s unseen
+    g.pump(10.0 - (time.monotonic() - g.t0)) if time.monotonic() - g.t0 < 10.0 else g.pump(0.5)
     for kind in ("BATTERY_STATUS", "HOME_POSITION", "SYS_STATUS", "EXTENDED_SYS_STATE",
                  "GLOBAL_POSITION_INT", "ATTITUDE", "GPS_RAW_INT", "MISSION_CURRENT"):  # fmt: skip
         check(f"stream_{kind}", kind in g.seen)
@@ -283,6 +302,10 @@ def guided_actions(g: Gcs, params: dict[str, float]) -> None:
     check("change_speed", r == M.MAV_RESULT_ACCEPTED, f"result {r}")
     r, seen = g.set_mode(17)  # Pause: BRAKE
     check("pause_brake", r == M.MAV_RESULT_ACCEPTED and seen is not None, f"result {r}")
+    g.set_mode(4)
+    r = g.command(M.MAV_CMD_CONDITION_YAW, 90, 30, 1, 0)  # set heading: east
+    vfr = g.pump(15.0, lambda m: abs(m.heading - 90) <= 1, "VFR_HUD")
+    check("set_heading", r == M.MAV_RESULT_ACCEPTED and vfr is not None, f"result {r}")
     # Mission in the air: upload, then mode AUTO
     per_m = 1.0 / 111319.49
     plan = [
@@ -304,15 +327,19 @@ def guided_actions(g: Gcs, params: dict[str, float]) -> None:
     r = g.command(M.MAV_CMD_MISSION_START, 0, 0)
     pos = g.pump(30.0, lambda m: m.relative_alt > 3000, "GLOBAL_POSITION_INT")
     check("mission_start_on_ground", r == M.MAV_RESULT_ACCEPTED and pos is not None, f"r {r}")
-    r = g.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    r, seen = g.set_mode(6)  # RTL, then LAND on the way
+    check("rtl", r == M.MAV_RESULT_ACCEPTED and seen is not None)
+    g.pump(2.0)
+    r = g.command(M.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, 0, 0, 0)
     hb = g.pump(60.0, lambda h: not h.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, "HEARTBEAT")
-    check("rtl_lands_and_disarms", r == M.MAV_RESULT_ACCEPTED and hb is not None)
+    check("land_and_disarm", r == M.MAV_RESULT_ACCEPTED and hb is not None)
 
 
 def main(port: int) -> int:
     g = Gcs(port)
     params = connect_checks(g)
     parameter_checks(params)
+    param_set_checks(g, params)
     stream_checks(g)
     download_checks(g)
     check("no_error_texts_at_connect", not g.errors, "; ".join(g.errors))

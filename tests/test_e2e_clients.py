@@ -12,6 +12,8 @@ import pytest
 from quad_sitl.autopilot.params import PARAMS, read_param_file
 from quad_sitl.mavlink_io.frames import Home
 
+from tests.conftest import run_cli
+
 pytestmark = pytest.mark.slow
 CLIENTS = Path(__file__).parent / "clients"
 
@@ -162,8 +164,10 @@ def _deg_per_m() -> tuple[float, float]:
     return lat - home.lat, lon - home.lon
 
 
-def test_mavsdk_uploads_a_mission_and_a_fence_and_flies_the_mission(vehicle):
-    v = vehicle("--quiet", "--speedup", "3")
+def test_mavsdk_uploads_a_mission_and_a_fence_and_flies_the_mission(vehicle, tmp_path):
+    from quad_sitl.tools.tlog_plot import read_mission
+
+    v = vehicle("--quiet", "--speedup", "3", "--log", str(tmp_path / "logs"))
     steps = _mavsdk("mavsdk_mission.py", v.port, *_deg_per_m())
     got = steps["downloaded"]["items"]
     assert [i[2] for i in got] == [16, 22, 16, 16, 20]  # home at 0, then what was sent
@@ -177,6 +181,15 @@ def test_mavsdk_uploads_a_mission_and_a_fence_and_flies_the_mission(vehicle):
     stored = (v.state_dir / "quad-sitl-sys1.mission").read_text().splitlines()
     assert stored[0] == "QGC WPL 110" and len(stored) == 6  # header, home, 4 items
     assert len((v.state_dir / "quad-sitl-sys1.fence").read_text().splitlines()) == 7
+    v.stop()
+    (log,) = (tmp_path / "logs").glob("*.tlog")
+    logged = read_mission(log)  # the plot's reading of the log: what went up the link
+    assert [i[1] for i in logged["mission"]] == [16, 22, 16, 16, 20]
+    assert [i[1] for i in logged["fence"]] == [5001] * 4 + [5004]
+    assert max(n for _, n, _ in logged["track"]) > 14.0  # it flew to 15 m north
+    r = run_cli("plot", str(log), "--out", str(tmp_path / "flight.png"), timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "flight_mission.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_signed_mavproxy_and_pymavlink_fly_unsigned_orders_are_refused(vehicle, tmp_path):

@@ -355,6 +355,58 @@ def measure_params(state: str, sets: int = 200) -> tuple[float, list[float]]:
         m.close()
 
 
+def measure_mission(state: str, n_items: int = 1000, window: int = 5) -> dict[str, float]:
+    """Wall seconds, at 1x from pymavlink, to upload an ``n_items`` mission (home besides) and
+    to download it: one request at a time, and ``window`` requests in flight (as MAVProxy)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    port = free_udp_port()
+    m = _client(port)
+    proc = start_vehicle(Path(state), port)
+    lat0, lon0 = -353632620, 1491652370
+    try:
+        m.wait_heartbeat(timeout=10)
+        t0 = time.monotonic()
+        m.mav.mission_count_send(m.target_system, 1, n_items + 1, 0)
+        while True:
+            msg = m.recv_match(type=["MISSION_REQUEST", "MISSION_ACK"], blocking=True, timeout=5)
+            if msg is None:
+                raise RuntimeError("mission upload stalled")
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                    raise RuntimeError(f"mission upload refused: {msg.type}")
+                break
+            seq = msg.seq
+            cmd, frame = (16, 0) if seq == 0 else (16, 3)
+            m.mav.mission_item_int_send(m.target_system, 1, seq, frame, cmd, 0, 1, 0, 0, 0, 0,
+                                        lat0 + 100 * seq, lon0, 10.0, 0)  # fmt: skip
+        upload = time.monotonic() - t0
+
+        def download(in_flight: int) -> float:
+            t0 = time.monotonic()
+            m.mav.mission_request_list_send(m.target_system, 1, 0)
+            count = m.recv_match(type="MISSION_COUNT", blocking=True, timeout=2).count
+            got: set[int] = set()
+            asked = 0
+            while len(got) < count:
+                while asked < count and asked - len(got) < in_flight:
+                    m.mav.mission_request_int_send(m.target_system, 1, asked, 0)
+                    asked += 1
+                msg = m.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=2)
+                if msg is None:
+                    raise RuntimeError("mission download stalled")
+                got.add(msg.seq)
+            m.mav.mission_ack_send(m.target_system, 1, 0, 0)
+            return time.monotonic() - t0
+
+        return {"upload_s": upload, "download_1_s": download(1),
+                "download_window_s": download(window), "items": n_items}  # fmt: skip
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        m.close()
+
+
 def _p99(values: list[float]) -> float:
     v = sorted(values)
     return v[min(len(v) - 1, int(0.99 * len(v)))]
@@ -430,6 +482,14 @@ def run_bench(
             f"({_verdict(list_s <= 0.1)} 100 ms); PARAM_SET round trip over {len(rtts)}: "
             f"median {statistics.median(rtts) * 1e3:.2f} ms, p99 {_p99(rtts) * 1e3:.2f} ms "
             f"({_verdict(_p99(rtts) <= 0.005)} 5 ms)"
+        )
+        mission = measure_mission(state)
+        print(
+            f"8. a {mission['items']}-item mission from pymavlink at 1x: upload "
+            f"{mission['upload_s']:.2f} s ({_verdict(mission['upload_s'] <= 2.0)} 2 s); download "
+            f"{mission['download_window_s']:.2f} s with 5 requests in flight as MAVProxy "
+            f"({_verdict(mission['download_window_s'] <= 1.0)} 1 s), "
+            f"{mission['download_1_s']:.2f} s one at a time"
         )
     steps = measure_batch(10_000, 0.5)
     print(

@@ -239,9 +239,13 @@ def cmd_demo_lazy(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from quad_sitl.tools.tlog_plot import plot_tlog
+    from quad_sitl.tools.tlog_plot import plot_mission, plot_tlog
 
-    print(f"wrote {plot_tlog(args.log, args.out)}")
+    out = plot_tlog(args.log, args.out)
+    print(f"wrote {out}")
+    mission = plot_mission(args.log, out.with_name(out.stem + "_mission.png"))
+    if mission is not None:
+        print(f"wrote {mission}")
     return 0
 
 

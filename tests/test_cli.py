@@ -148,5 +148,6 @@ def test_bench_prints_every_figure():
         "5. PARAM_REQUEST_LIST",
         "6. batch",
         "kernel",
+        "8. a 1000-item mission",
     ):
         assert marker in r.stdout, marker

@@ -32,7 +32,7 @@ PLAN = [(3, 22, 0, 0, 0, 5), (3, 16, 0, 10, 0, 5), (3, 16, 0, 10, 10, 6), (3, 20
 
 
 def test_qgroundcontrol_connects_clean_and_every_guided_action_works(vehicle):
-    v = vehicle("--quiet", "--speedup", "3")
+    v = vehicle("--quiet", "--speedup", "4")
     r = subprocess.run([sys.executable, str(CLIENTS / "qgc_connect.py"), str(v.port)],
                        capture_output=True, text=True, timeout=240)  # fmt: skip
     checks = dict(re.findall(r"^CHECK (\S+) (ok|FAIL)", r.stdout, re.M))
@@ -47,8 +47,8 @@ def test_qgroundcontrol_connects_clean_and_every_guided_action_works(vehicle):
 
 def test_mavsdk_offboard_velocity_and_manual_control(vehicle):
     # MAVSDK speaks as system 245: ArduPilot takes sticks only from SYSID_MYGCS
-    v = vehicle("--quiet", "--set", "SYSID_MYGCS=245", "--speedup", "2")
-    steps = _mavsdk("mavsdk_offboard.py", v.port)
+    v = vehicle("--quiet", "--set", "SYSID_MYGCS=245", "--speedup", "4")
+    steps = _mavsdk("mavsdk_offboard.py", v.port, 4)
     assert steps["offboard"]["mode"] == "OFFBOARD"  # MAVSDK's name for GUIDED
     ned = steps["velocity_ned"]
     assert ned["worst_error"] < 0.1 * ned["speed"]  # within 10 % of the commanded speed
@@ -64,7 +64,7 @@ def test_mavsdk_offboard_velocity_and_manual_control(vehicle):
 
 
 def test_mavproxy_missions_fence_velocity_and_rc(vehicle, tmp_path):
-    v = vehicle("--quiet", "--speedup", "2")
+    v = vehicle("--quiet", "--speedup", "4")
     plan = [(3, 22, 0, 0, 0, 5), (3, 16, 0, 10, 0, 5), (3, 16, 0, 10, 10, 6),
             (3, 19, 2, 0, 0, 6), (2, 177, 2, 0, 0, 0), (3, 20, 0, 0, 0, 0)]  # fmt: skip
     text = _wpl(plan).replace("\t177\t2\t0\t0\t0", "\t177\t2\t1\t0\t0")  # jump once

@@ -5,7 +5,8 @@ Takes off with Action, starts Offboard (GUIDED on ArduPilot), flies set_velocity
 set_velocity_body and set_position_velocity_ned and measures how well each was tracked from
 MAVSDK's own telemetry; then sends MANUAL_CONTROL with the ManualControl plugin and starts
 altitude control (ALT_HOLD) and position control (POSHOLD). One JSON line per step.
-Usage: mavsdk_offboard.py PORT
+Usage: mavsdk_offboard.py PORT [SPEEDUP]: the holds are written for the vehicle at 2x and
+shortened in wall time for a faster one, so that each lasts as long in simulated time.
 """
 
 import asyncio
@@ -34,7 +35,11 @@ def name(mode) -> str:
     return getattr(mode, "name", str(mode))
 
 
+SCALE = [1.0]  # wall seconds per hold second: 2 / the vehicle's speedup
+
+
 async def velocity_samples(tel, seconds: float) -> list:
+    seconds *= SCALE[0]
     out = []
 
     async def run():
@@ -48,6 +53,7 @@ async def velocity_samples(tel, seconds: float) -> list:
 
 async def hold(send, seconds: float, hz: float = 20.0) -> None:
     """Call ``send`` at ``hz`` for ``seconds``: setpoints are streamed, as MAVSDK users do."""
+    seconds *= SCALE[0]
     for _ in range(round(seconds * hz)):
         await send()
         await asyncio.sleep(1.0 / hz)
@@ -99,9 +105,9 @@ async def main(port: int) -> None:
         await hold(lambda: off.set_velocity_ned(VelocityNedYaw(2.0, 0.0, 0.0, 0.0)), 3.0)
         await off.stop()
         mode = await first(tel.subscribe_flight_mode(), lambda m: True, 5)
-        await asyncio.sleep(1.0)
+        await asyncio.sleep(1.0 * SCALE[0])
         moving = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
-        await asyncio.sleep(5.0)
+        await asyncio.sleep(5.0 * SCALE[0])
         still = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
         report("stream_ended", mode_after=name(mode),
                speed_1s=math.hypot(moving.velocity.north_m_s, moving.velocity.east_m_s),
@@ -134,4 +140,5 @@ async def main(port: int) -> None:
 
 
 if __name__ == "__main__":
+    SCALE[0] = 2.0 / float(sys.argv[2]) if len(sys.argv) > 2 else 1.0
     asyncio.run(main(int(sys.argv[1])))

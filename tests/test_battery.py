@@ -120,3 +120,15 @@ def test_heartbeat_status_and_extended_sys_state_agree():
     h.command(21)
     h.run(30.0)
     assert both() == (M.MAV_STATE_STANDBY, M.MAV_LANDED_STATE_ON_GROUND)
+
+
+def test_thrust_ceiling_follows_the_pack_only_when_asked():
+    def ceiling(follow: int) -> float:
+        h = Harness({"SIM_BATT_CAP_AH": 0.5, "SIM_BATT_THRUST": follow})
+        h.take_off(5.0, settle=20.0)  # about 8 % of the pack drawn
+        return h.fc.sim.plant.speed_limit
+
+    a = Airframe()
+    assert ceiling(0) == a.omega_max  # off by default: the paper's plant
+    sagged = ceiling(1)
+    assert sagged < a.omega_max * 0.99  # the voltage sag under load and charge lowers it

@@ -618,3 +618,39 @@ def test_a_destabilising_parameter_change_is_warned():
     assert any("Warning: x loop unstable" in t for t in texts), texts
     h.send(h.mav.param_set_encode(1, 1, b"ATT_D_MODE", 0.0, M.MAV_PARAM_TYPE_INT32))
     assert not any("Warning" in t for t in h.texts())
+
+
+def test_qgcs_optional_requests_are_refused_at_once_and_inert_parameters_say_so():
+    h = Harness()
+    h.received()
+    for msg_id in (435, 397):  # AVAILABLE_MODES, COMPONENT_METADATA
+        (ack,) = h.command(M.MAV_CMD_REQUEST_MESSAGE, msg_id)
+        assert ack.result == M.MAV_RESULT_UNSUPPORTED  # in the same tick: never silence
+    h.send(h.mav.param_request_read_encode(1, 1, b"COMPASS_OFS_X", -1))
+    msgs = h.received()
+    assert [m.param_value for m in msgs if m.get_type() == "PARAM_VALUE"] == [5.0]
+    assert any("COMPASS_OFS_X: stored only" in t for t in h.texts(msgs))
+    h.send(h.mav.param_request_read_encode(1, 1, b"RTL_ALT", -1))
+    msgs = h.received()
+    assert [m.param_value for m in msgs if m.get_type() == "PARAM_VALUE"] == [1500.0]
+    assert not h.texts(msgs)  # a parameter that acts says nothing
+
+
+def test_a_defect_in_a_handler_is_said_and_the_vehicle_flies_on(monkeypatch):
+    from quad_sitl.mavlink_io import vehicle as vehicle_module
+
+    h = Harness()
+    h.vehicle.raise_errors = False  # as `quad-sitl run` has it
+    h.take_off(5.0)
+
+    def broken(v, link, msg):
+        raise RuntimeError("injected")
+
+    monkeypatch.setitem(vehicle_module.MavlinkVehicle._HANDLERS, "MISSION_REQUEST_LIST", broken)
+    h.send(h.mav.mission_request_list_encode(1, 1, 0))
+    msgs = h.received()
+    assert any("Internal error handling MISSION_REQUEST_LIST" in t for t in h.texts(msgs))
+    assert h.vehicle.counters["handler_errors"] == 1
+    h.run(1.0)
+    assert h.fc.armed and abs(h.fc.state[2] - 5.0) < 0.1  # still flying, still serving
+    assert h.command(176, 1, 5)[0].result == M.MAV_RESULT_ACCEPTED

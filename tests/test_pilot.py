@@ -169,3 +169,14 @@ def test_one_channel_alone_flies_with_the_others_centred():
         h.run(0.1)
     assert h.fc.state[8] > 1.5  # 0.9 throttle: (0.9 - 0.55) / 0.45 of PILOT_SPEED_UP, 1.9 m/s
     assert abs(h.fc.state[3]) < 0.01 and abs(h.fc.state[4]) < 0.01  # level: roll, pitch centred
+
+
+def test_rc_channels_shows_what_the_override_holds():
+    h = Harness()
+    msgs = h.run(0.6)
+    rcs = [m for m in msgs if m.get_type() == "RC_CHANNELS"]
+    assert rcs and rcs[-1].chancount == 0  # nothing held
+    rc(h, roll=1600, throttle=1400)
+    rc_msg = [m for m in h.run(0.6) if m.get_type() == "RC_CHANNELS"][-1]
+    assert (rc_msg.chan1_raw, rc_msg.chan3_raw, rc_msg.chan5_raw) == (1600, 1400, 65535)
+    assert rc_msg.chancount == 16

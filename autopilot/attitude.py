@@ -14,6 +14,14 @@ import math
 
 from quad_sitl.autopilot.gains import Gains, Limits
 
+# rad: the heading error the yaw PD acts on is held to this. A heading change larger than a
+# radian (a goto with a new yaw after an attitude step: 2.6 rad) otherwise asks for a yaw
+# torque the mixer can only give by starving one rotor, roll and pitch lose their authority
+# and the vehicle tilts to 70°. Held to a radian, the demand stays where the mixer has
+# headroom and the turn goes on at the rate it settles to, as ArduCopter slews a large
+# heading change (ATC_SLEW_YAW). The paper's yaw step is 1 rad, so it is untouched.
+YAW_ERROR_MAX = 1.0
+
 
 def wrap_pi(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
@@ -37,5 +45,6 @@ def attitude_pd(
         phid_r = thetad_r = 0.0
     u_phi = -(g.roll_kp * (x[3] - phi_r) + g.roll_kd * (x[9] - phid_r))  # eq. (7)
     u_theta = -(g.pitch_kp * (x[4] - theta_r) + g.pitch_kd * (x[10] - thetad_r))
-    u_psi = -(g.yaw_kp * wrap_pi(x[5] - psi_r) + g.yaw_kd * (x[11] - psid_r))
+    e_psi = min(max(wrap_pi(x[5] - psi_r), -YAW_ERROR_MAX), YAW_ERROR_MAX)  # the yaw leash
+    u_psi = -(g.yaw_kp * e_psi + g.yaw_kd * (x[11] - psid_r))
     return u_phi, u_theta, u_psi

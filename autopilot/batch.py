@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from quad_sitl.autopilot import mixer
+from quad_sitl.autopilot import attitude, mixer
+from quad_sitl.autopilot.attitude import YAW_ERROR_MAX
 from quad_sitl.autopilot.cascade import Reference
 from quad_sitl.autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from quad_sitl.autopilot.gains import Limits
@@ -378,7 +379,8 @@ def _advance_recording(S, P, D, n_rec, every, col, out, flags, tol):
 
 # The kernel is built from the model, the RK4 and the mixer in their own files, and compiles
 # in the gravity constant of sitl/airframe.py.
-SOURCES = (dynamics.__file__, airframe_module.__file__, fast.__file__, mixer.__file__, __file__)
+SOURCES = (dynamics.__file__, airframe_module.__file__, fast.__file__, mixer.__file__,
+           attitude.__file__, __file__)  # fmt: skip
 drop_stale([_advance_recording], SOURCES)
 
 
@@ -532,6 +534,7 @@ def _attitude(s, p, t):
     u_phi = -(g[6] * (x[3] - phi_r) + g[7] * (x[9] - phid_r))
     u_theta = -(g[8] * (x[4] - theta_r) + g[9] * (x[10] - thetad_r))
     e_psi = (x[5] - psi_r + math.pi) % TWO_PI - math.pi  # attitude.wrap_pi
+    e_psi = min(max(e_psi, -YAW_ERROR_MAX), YAW_ERROR_MAX)  # attitude.YAW_ERROR_MAX
     u_psi = -(g[10] * e_psi + g[11] * x[11])
     comp = p[COMP] or p[COMP + 2 * N_COMP] or p[COMP + 3 * N_COMP]
     if p[COMP + 3 * N_COMP]:

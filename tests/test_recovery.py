@@ -250,6 +250,15 @@ def fly(sequence) -> None:
 # Found failing by this property on the code before the fix (shrunk by Hypothesis): leaving
 # an attitude step put the reference at rest beside the moving vehicle.
 @example(([(0.0, ("attitude", 0.0, 0.5, None))], 1.0, ("hold", None)))
+# Found by this property in CI (shrunk by Hypothesis): a goto with a 2.6 rad heading change
+# after an attitude step tilted the vehicle to 70° until the yaw error was leashed
+# (attitude.YAW_ERROR_MAX); it converged 0.3 s after its bound.
+@example(([(1.2446, ("offset", 2.7906, -3.9165, 0.0, None)),
+           (1.0247, ("goto", 0.0, -11.8582, 16.4415, None)),
+           (2.6823, ("offset", 8.9491, -4.5080, 0.0, -0.3360)),
+           (2.1808, ("offset", 0.0, 0.0, -1.5384, None)),
+           (0.6017, ("attitude", 0.0, -0.2226, None))], 2.8168,
+          ("goto", 0.0, 0.0, 2.0, 2.2538)))  # fmt: skip
 # Corner cases chosen by hand: the largest tilt on both axes, a half turn then a tilt, two
 # far targets back to back, a tilt out of RTL.
 @example(([(0.0, ("attitude", TILT, TILT, None))], 3.0, ("hold", 0.0)))

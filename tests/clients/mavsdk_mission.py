@@ -79,10 +79,16 @@ async def main(port: int, per_m: tuple[float, float]) -> None:
             async for p in mission.subscribe_mission_progress():
                 if not seen or seen[-1] != [p.current, p.total]:
                     seen.append([p.current, p.total])
-                if await mission.is_mission_finished():
-                    return
 
-        await asyncio.wait_for(progress(), 120)
+        async def finished():
+            # polled: the last progress event may come before MAVSDK has seen COMPLETE
+            while not await mission.is_mission_finished():
+                await asyncio.sleep(0.2)
+
+        watcher = asyncio.ensure_future(progress())
+        await asyncio.wait_for(finished(), 120)
+        await asyncio.sleep(0.5)  # the last progress event, if it is on its way
+        watcher.cancel()
         report("finished", progress=seen, seconds=round(time.monotonic() - t, 1))
         await first(tel.subscribe_armed(), lambda a: not a, 120)
         pos = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
 import math
 import os
 import time
@@ -376,9 +377,12 @@ class _Cluster:
             n = scheduler.split(":", 1)[1]
             if not (n.isdigit() and 1 <= int(n) <= 256):
                 raise InputError(f"--scheduler local:N needs N in [1, 256], got {n!r}")
+            # silence_logs: a worker still heartbeating while Ctrl-C closes the scheduler logs
+            # its race as an ERROR with a traceback, which reads as a crash of the sweep.
             self.cluster = LocalCluster(
-                n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None
-            )
+                n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )  # fmt: skip
             self.client = Client(self.cluster)
         elif scheduler.startswith(("tcp://", "tls://")):
             try:

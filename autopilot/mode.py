@@ -20,6 +20,7 @@ import enum
 import math
 from typing import TYPE_CHECKING, ClassVar
 
+from quad_sitl.autopilot.cascade import Yaw
 from quad_sitl.autopilot.pilot import Sticks
 from quad_sitl.autopilot.shaping import ShaperLimits
 
@@ -61,6 +62,13 @@ class FlightMode:
     def update(self, dt: float) -> None:
         pass
 
+    def hold_or_idle(self) -> None:
+        """On entry: flying, stop where the vehicle can and hold; on the ground, idle."""
+        if self.fc.flying:
+            self.fc.hold_position()
+        else:
+            self.fc.idle()
+
     def exit(self) -> None:
         pass
 
@@ -83,6 +91,15 @@ def lean_from_sticks(s: Sticks, p) -> tuple[float, float]:
     if total > angle_max:
         roll, pitch = roll * angle_max / total, pitch * angle_max / total
     return roll, -pitch  # stick back is nose up: -theta in the paper's frame
+
+
+def steer_heading(fc, s: Sticks) -> None:
+    """The yaw stick turns the heading at its rate; let go, the heading is held where it is."""
+    ref = fc.ref
+    if s.yaw != 0.0:
+        ref.yaw, ref.psi_rate = Yaw.RATE, yaw_rate_from_stick(s, fc.params)
+    elif ref.yaw is Yaw.RATE:
+        ref.yaw, ref.psi = Yaw.ANGLE, fc.state[5]
 
 
 def yaw_rate_from_stick(s: Sticks, p) -> float:

@@ -7,14 +7,14 @@ in the band the height is held.
 
 from __future__ import annotations
 
-from quad_sitl.autopilot.cascade import XY, Yaw, Z
+from quad_sitl.autopilot.cascade import XY, Z
 from quad_sitl.autopilot.mode import (
     FlightMode,
     Mode,
     climb_rate_from_throttle,
     lean_from_sticks,
     pilot_z_limits,
-    yaw_rate_from_stick,
+    steer_heading,
 )
 from quad_sitl.autopilot.mode_loiter import pilot_takeoff
 from quad_sitl.autopilot.pilot import Sticks
@@ -62,7 +62,4 @@ class AltHold(FlightMode):
         ref.xy = XY.ATTITUDE
         ref.phi, ref.theta = lean_from_sticks(s, p)
         hold_or_climb(fc, s)
-        if s.yaw != 0.0:
-            ref.yaw, ref.psi_rate = Yaw.RATE, yaw_rate_from_stick(s, p)
-        elif ref.yaw is Yaw.RATE:
-            ref.yaw, ref.psi = Yaw.ANGLE, fc.state[5]
+        steer_heading(fc, s)

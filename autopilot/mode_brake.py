@@ -10,8 +10,4 @@ class Brake(FlightMode):
     armable = False
 
     def enter(self) -> str | None:
-        if self.fc.flying:
-            self.fc.hold_position()
-        else:
-            self.fc.idle()
-        return None
+        return self.hold_or_idle()

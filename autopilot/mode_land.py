@@ -32,11 +32,7 @@ class Land(FlightMode):
     landing = True
 
     def enter(self) -> str | None:
-        if self.fc.flying:
-            self.fc.hold_position()
-        else:
-            self.fc.idle()
-        return None
+        return self.hold_or_idle()
 
     def update(self, dt: float) -> None:
         if self.fc.armed and self.fc.flying:

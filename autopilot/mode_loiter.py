@@ -17,7 +17,7 @@ from quad_sitl.autopilot.mode import (
     Mode,
     climb_rate_from_throttle,
     pilot_z_limits,
-    yaw_rate_from_stick,
+    steer_heading,
 )
 from quad_sitl.autopilot.pilot import Sticks
 
@@ -59,11 +59,7 @@ class Loiter(FlightMode):
     def enter(self) -> str | None:
         self._released_at = None
         self._braking = False
-        if self.fc.flying:
-            self.fc.hold_position()
-        else:
-            self.fc.idle()
-        return None
+        return self.hold_or_idle()
 
     def update(self, dt: float) -> None:
         fc = self.fc
@@ -81,10 +77,7 @@ class Loiter(FlightMode):
                 if rate == 0.0:  # the stick back in the band: hold this height
                     fc.sim.cascade.start_from(fc.state, horizontal=False)
                     ref.z_mode, ref.z, ref.vz = Z.POSITION, fc.state[2], 0.0
-        if s.yaw != 0.0:
-            ref.yaw, ref.psi_rate = Yaw.RATE, yaw_rate_from_stick(s, p)
-        elif ref.yaw is Yaw.RATE:
-            ref.yaw, ref.psi = Yaw.ANGLE, fc.state[5]
+        steer_heading(fc, s)
         speed, acc = p["LOIT_SPEED"] / 100.0, p["LOIT_ACC_MAX"] / 100.0
         if s.roll != 0.0 or s.pitch != 0.0:
             # body frame: stick forward (pitch -1) is forward, roll right is right (-y in NWU)

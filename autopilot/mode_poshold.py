@@ -8,8 +8,8 @@ throttle and yaw as ALT_HOLD's.
 
 from __future__ import annotations
 
-from quad_sitl.autopilot.cascade import XY, Yaw
-from quad_sitl.autopilot.mode import FlightMode, Mode, lean_from_sticks, yaw_rate_from_stick
+from quad_sitl.autopilot.cascade import XY
+from quad_sitl.autopilot.mode import FlightMode, Mode, lean_from_sticks, steer_heading
 from quad_sitl.autopilot.mode_alt_hold import hold_or_climb
 from quad_sitl.autopilot.mode_loiter import pilot_takeoff
 from quad_sitl.autopilot.pilot import Sticks
@@ -20,11 +20,7 @@ class PosHold(FlightMode):
     pilot = True
 
     def enter(self) -> str | None:
-        if self.fc.flying:
-            self.fc.hold_position()
-        else:
-            self.fc.idle()
-        return None
+        return self.hold_or_idle()
 
     def update(self, dt: float) -> None:
         fc = self.fc
@@ -44,7 +40,4 @@ class PosHold(FlightMode):
             fc.hold_position()
             ref.z, ref.z_mode, ref.vz, ref.psi = z, z_mode, vz, psi
         hold_or_climb(fc, s)
-        if s.yaw != 0.0:
-            ref.yaw, ref.psi_rate = Yaw.RATE, yaw_rate_from_stick(s, p)
-        elif ref.yaw is Yaw.RATE:
-            ref.yaw, ref.psi = Yaw.ANGLE, fc.state[5]
+        steer_heading(fc, s)

@@ -8,13 +8,13 @@ adds. No sticks: the vehicle levels, keeps its heading, and holds the collective
 
 from __future__ import annotations
 
-from quad_sitl.autopilot.cascade import XY, Yaw, Z
+from quad_sitl.autopilot.cascade import XY, Z
 from quad_sitl.autopilot.mode import (
     FlightMode,
     Mode,
     lean_from_sticks,
+    steer_heading,
     throttle_to_thrust,
-    yaw_rate_from_stick,
 )
 from quad_sitl.autopilot.pilot import Sticks
 
@@ -47,7 +47,4 @@ class Stabilize(FlightMode):
         af = fc.sim.nominal
         ref.z_mode = Z.THRUST
         ref.thrust = throttle_to_thrust(s, af.hover_thrust, p["MIX_THR_MAX"] * af.max_thrust)
-        if s.yaw != 0.0:
-            ref.yaw, ref.psi_rate = Yaw.RATE, yaw_rate_from_stick(s, p)
-        elif ref.yaw is Yaw.RATE:
-            ref.yaw, ref.psi = Yaw.ANGLE, fc.state[5]
+        steer_heading(fc, s)

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import random
@@ -274,6 +275,83 @@ def measure_realtime(seconds: float, state: str) -> dict[str, float]:
     }
 
 
+def _on_time(seconds: float, state: str, *extra: str, warmup: int = 3) -> float:
+    """The vehicle's mean share of on-time ticks at 1x over ``seconds``, in %, after its
+    first ``warmup`` one-second reports (start-up, and the clients connecting, are not the
+    rate it holds)."""
+    port = free_udp_port()
+    m = _client(port)
+    proc = start_vehicle(Path(state), port, *extra)
+    shares = []
+    try:
+        m.wait_heartbeat(timeout=10)
+        t_end = time.monotonic() + seconds + warmup
+        while time.monotonic() < t_end:
+            msg = m.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=1)
+            if msg is not None and msg.name == "ON_TIME":
+                shares.append(msg.value)
+        shares = shares[warmup:]
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        m.close()
+    return statistics.mean(shares) if shares else math.nan
+
+
+def measure_view_cost(seconds: float, state: str) -> tuple[list[float], list[float]] | str:
+    """The vehicle's on-time share at 1x without the live view, and with ``quad-sitl view``
+    receiving its telemetry and the page open in headless Chromium: three runs of each, taken
+    in turn (without, with, without, ...) so that drift in the machine's speed falls on both;
+    or why it cannot run."""
+    import shutil
+
+    binary, driver = shutil.which("chromium"), shutil.which("chromedriver")
+    try:
+        import selenium  # noqa: F401
+        import websockets  # noqa: F401
+    except ImportError:
+        return "needs websockets and selenium (pip install '.[test]')"
+    if not (binary and driver):
+        return "needs chromium and chromium-driver (apt-get install chromium chromium-driver)"
+
+    without, with_view = [], []
+    for _ in range(3):
+        without.append(_on_time(seconds, state))
+        with_view.append(_with_view(seconds, state, binary, driver))
+    return without, with_view
+
+
+def _with_view(seconds: float, state: str, binary: str, driver: str) -> float:
+    from quad_sitl.tools.child import cli_command
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    master = free_udp_port()
+    view = subprocess.Popen(
+        cli_command("view", "--master", f"udpin:127.0.0.1:{master}", "--port", "0"),
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    options = webdriver.ChromeOptions()
+    options.binary_location = binary
+    for arg in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage"):
+        options.add_argument(arg)
+    browser = None
+    try:
+        url = view.stdout.readline().split()[2]
+        browser = webdriver.Chrome(options=options, service=Service(driver))
+        browser.get(url)
+        # Chromium's start and the page's first layout take both cores for a few seconds
+        # (measured: on-time ticks fell to 39 % in that second): that is opening a browser, not
+        # the view's cost, so the measurement starts after it.
+        time.sleep(5.0)
+        return _on_time(seconds, state, "--out", f"udp:127.0.0.1:{master}")
+    finally:
+        if browser is not None:
+            browser.quit()
+        view.terminate()
+        view.wait(10)
+
+
 def _cpu_of_idle_vehicle(state: str, seconds: float = 5.0) -> float:
     port = free_udp_port()
     proc = start_vehicle(Path(state), port)
@@ -491,6 +569,18 @@ def run_bench(
             f"({_verdict(mission['download_window_s'] <= 1.0)} 1 s), "
             f"{mission['download_1_s']:.2f} s one at a time"
         )
+        cost = measure_view_cost(realtime_s, state)
+        if isinstance(cost, str):
+            print(f"9. the live view's cost at 1x: not measured, {cost}")
+        else:
+            bare, viewed = (statistics.mean(c) for c in cost)
+            runs = "; ".join(f"{a:.1f} / {b:.1f}" for a, b in zip(*cost, strict=True))
+            print(
+                f"9. at 1x, on-time ticks {bare:.2f} % without the live view, {viewed:.2f} % "
+                f"with quad-sitl view receiving and its page open in headless Chromium "
+                f"({_verdict(bare - viewed <= 0.5)} within 0.5 points; runs without / with: "
+                f"{runs})"
+            )
     steps = measure_batch(10_000, 0.5)
     print(
         f"6. batch stepper, N = 10 000: {steps / 1e6:.2f} million vehicle-steps per second "

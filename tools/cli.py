@@ -297,6 +297,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.set_defaults(func=cmd_run, disturbance=None)
 
+    p = sub.add_parser("view", help="live view in the browser: reference against response, gains")
+    from quad_sitl.tools.view import add_arguments as add_view_arguments
+    from quad_sitl.tools.view import cmd_view
+
+    add_view_arguments(p)
+    p.set_defaults(func=cmd_view)
+
     p = sub.add_parser("demo", help="start the vehicle and fly the paper's steps over MAVLink")
     p.add_argument("--step-duration", type=float, default=8.0, metavar="S")
     p.add_argument("--plot", default="demo_steps.png", metavar="FILE.png")

@@ -92,6 +92,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "stored mission and is stored in --state-dir",
     )
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument(
+        "--view",
+        action="store_true",
+        help="also start 'quad-sitl view' (the live view in the browser) and send to it",
+    )
     p.add_argument("--backend", choices=["python", "numba"], default="python")
 
 
@@ -110,6 +115,10 @@ def build(args: argparse.Namespace):
         Endpoint("out", "127.0.0.1", SDK_PORT + args.instance),
     ]
     listens = [parse_endpoint(x, "listen", args.allow_remote) for x in args.listen]
+    if getattr(args, "view", False):
+        from quad_sitl.tools.view import VIEW_PORT
+
+        outs.append(Endpoint("out", "127.0.0.1", VIEW_PORT))
 
     state_dir = Path(args.state_dir)
     if not state_dir.is_dir():
@@ -162,6 +171,18 @@ def build(args: argparse.Namespace):
     for text in warnings:
         vehicle.statustext(text[:STATUSTEXT_MAX], "warning")
     return server, vehicle, outs, listens, warning, recorder, store
+
+
+def _start_view(args: argparse.Namespace):
+    """``quad-sitl view`` beside the vehicle, in its own process so that the page's work never
+    takes the vehicle's core; it prints its URL."""
+    import subprocess
+
+    from quad_sitl.tools.child import cli_command
+    from quad_sitl.tools.view import VIEW_PORT
+
+    extra = ["--signing-key", args.signing_key] if args.signing_key else []
+    return subprocess.Popen(cli_command("view", "--master", f"udpin:127.0.0.1:{VIEW_PORT}", *extra))
 
 
 def parse_speedup(text: str) -> float:
@@ -248,9 +269,13 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(status_line(v, stats, server.links), flush=True)
         v.flush_log()
 
+    view = _start_view(args) if args.view else None
     try:
         server.run(args.duration, report)
     finally:
+        if view is not None:
+            view.terminate()
+            view.wait(10)
         if vehicle.signing is not None:
             vehicle.signing.save()
         for link in server.links:

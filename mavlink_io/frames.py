@@ -107,6 +107,13 @@ class Home(Origin):
         return x, -y, -z
 
 
+def offset_home(home: Home, north: float, east: float) -> Home:
+    """The home ``north`` and ``east`` metres from ``home``, at its altitude (one vehicle of a
+    fleet: each has its own origin, as each ArduPilot SITL instance has its own --home)."""
+    lat, lon, alt = home.geodetic(north, east, 0.0)
+    return Home(lat, lon, alt)
+
+
 def parse_home(text: str) -> Home:
     """``LAT,LON,ALT`` in degrees and metres."""
     parts = text.split(",")

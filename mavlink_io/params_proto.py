@@ -13,7 +13,9 @@ encoding, advertised as PARAM_ENCODE_C_CAST).
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import tempfile
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -22,8 +24,8 @@ from quad_sitl.autopilot.params import (
     SPECS,
     ParameterError,
     ParameterSet,
+    format_param_file,
     read_param_file,
-    write_param_file,
 )
 
 NAMES = tuple(p.name for p in PARAMS)
@@ -46,11 +48,17 @@ class ParamStore:
     """The parameter file: changed values in MAVProxy format, replaced atomically.
 
     The previous good file is kept as ``.bak`` so that a corrupt file at start falls back to it.
+    A save costs what durability costs and little more: the new text is written and fsynced to
+    a temporary file, the file now on disk becomes the backup by a hard link (no copy), and
+    the temporary file replaces it (``bench`` item 6 measures it against a bare write). The
+    file on disk is known good when it is the one this store read or wrote (its stat is
+    unchanged); any other is parsed first, so a bad file never replaces a good backup.
     """
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self.backup = path.with_name(path.name + ".bak")
+        self._known: tuple | None = None  # stat of the good file this store read or wrote
 
     def load(self) -> tuple[dict[str, float | int], str | None]:
         """Saved values and a warning (None if the file was good or absent)."""
@@ -59,6 +67,7 @@ class ParamStore:
         notes: list[str] = []
         try:
             values = read_param_file(self.path, notes)
+            self._known = _identity(self.path)
             # An old file's units converted: said once, and the file is rewritten in the new
             # units at start (tools/run.py saves when values differ from the file's).
             return values, "; ".join(notes) if notes else None
@@ -72,13 +81,41 @@ class ParamStore:
         return {}, f"{warning}; starting from defaults"
 
     def save(self, values: dict[str, float | int]) -> None:
-        if self.path.exists():
+        text = format_param_file(values, "quad-sitl parameters that differ from defaults")
+        fd, tmp = tempfile.mkstemp(
+            dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp"
+        )
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            if self.path.exists():
+                self._back_up()
+            os.replace(tmp, self.path)  # a kill at any moment leaves the old file or the new
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        self._known = _identity(self.path)
+
+    def _back_up(self) -> None:
+        if self._known != _identity(self.path):  # not ours: parse it before trusting it
             try:
                 read_param_file(self.path)
-                shutil.copyfile(self.path, self.backup)
             except ParameterError:
-                pass  # never back up a bad file over a good backup
-        write_param_file(self.path, values, header="quad-sitl parameters that differ from defaults")
+                return  # never back up a bad file over a good backup
+        link = self.backup.with_name(self.backup.name + ".tmp")
+        try:
+            link.unlink(missing_ok=True)
+            os.link(self.path, link)  # the old file's inode, not a copy of its bytes
+            os.replace(link, self.backup)
+        except OSError:  # a file system without hard links
+            shutil.copyfile(self.path, self.backup)
+
+
+def _identity(path: Path) -> tuple:
+    st = path.stat()
+    return st.st_ino, st.st_size, st.st_mtime_ns
 
 
 class ParamServer:

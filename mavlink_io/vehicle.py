@@ -245,6 +245,7 @@ class MavlinkVehicle:
         wall = self.wall_clock()
         next_due = math.inf
         builders = self.telemetry.builders
+        built: dict[int, object] = {}  # a message due on several links is built once
         for i, link in enumerate(self.links):
             rates, due, caps = self._rates[i], self._due[i], self._wall_caps[i]
             for mid, interval in rates.items():
@@ -262,7 +263,10 @@ class MavlinkVehicle:
                         next_due = min(next_due, due[mid])
                         continue
                     try:
-                        self.send(link, builders[mid]())
+                        msg = built.get(mid)
+                        if msg is None:
+                            msg = built[mid] = builders[mid]()
+                        self.send(link, msg)  # packed per link: its sequence, its signing
                     except (ValueError, OverflowError, struct.error) as exc:
                         # A value out of a field's range must not stop the vehicle.
                         self.counters["telemetry_errors"] += 1

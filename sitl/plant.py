@@ -16,6 +16,7 @@ from quad_sitl.sitl.dynamics import MODELS, N_STATES, VIRTUAL_MODELS, rotor_inpu
 from quad_sitl.sitl.integrator import rk4_step
 
 LANDED_STATE = (0.0,) * N_STATES
+STOPPED = (0.0, 0.0, 0.0, 0.0)  # rad/s: rotor speeds of a disarmed vehicle
 BACKENDS = ("python", "numba")
 
 
@@ -80,6 +81,12 @@ class Plant:
                 0.0 if wi < 0.0 else w_max if wi > w_max else float(wi) for wi in omega
             )
             self._inputs = rotor_inputs(self.omega, self.airframe)  # eq. (2), held over steps
+        if self.omega == STOPPED and self._resting() and not any(q):
+            # Rotors stopped, no disturbance, at rest on the ground: the step would fall
+            # below the ground and ground_contact would put back this very state (RK4 moves
+            # only z and its rate, by g·dt, short of an impact), so it is not computed. A
+            # fleet's idle vehicles cost their ticks nothing here (tests/test_plant.py).
+            return self.state
         if self._compiled is not None:
             x = self._compiled(self.state, self.omega, q)
         else:
@@ -90,6 +97,10 @@ class Plant:
             x = ground_contact(x)
         self.state = x
         return x
+
+    def _resting(self) -> bool:
+        x = self.state
+        return x[2] == 0.0 and x[3] == 0.0 and x[4] == 0.0 and not any(x[6:])
 
 
 def ground_contact(x: Sequence[float]) -> tuple[float, ...]:

@@ -136,18 +136,25 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
 
 @pytest.mark.slow
 def test_bench_prints_every_figure():
-    r = run("bench", "--duration", "2", "--backend", "python", "--realtime-seconds", "3")
+    args = "--duration 2 --backend python --realtime-seconds 3 --fleet-sizes 2 --soak-hours 0.01"
+    r = run("bench", *args.split())
     assert r.returncode == 0, r.stderr
     for marker in (
-        "1. headless",
+        "0. headless",
         "x real time",
-        "2. run --speedup max",
-        "--speedup 100",
+        "1. run --speedup max",
+        "2. run --speedup 100",
         "3. at 1x",
-        "4. first HEARTBEAT",
-        "5. PARAM_REQUEST_LIST",
-        "6. batch",
+        "a bare select loop",
+        "4. run --count N",
+        "largest N holding 1x",
+        "5. batch",
+        "6. PARAM_SET round trip",
+        "bare write + fsync + rename",
+        "7. first HEARTBEAT",
         "kernel",
         "8. a 1000-item mission",
+        "9. ",
+        "10. soak",
     ):
         assert marker in r.stdout, marker

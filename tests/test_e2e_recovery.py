@@ -116,7 +116,10 @@ def assert_holds(gs: Station, target_ned, bound: float) -> None:
     start = gs.t
     samples = gs.wait(bound + 2.0)
     late = [(p, v, r) for t, p, v, r in samples if t >= start + bound]
-    assert len(late) > 10
+    # At --speedup 8 the wall cap (50 sends per wall second) leaves 6.25 of the 10 samples a
+    # simulated second, about 12 in these 2 s; a loaded machine that falls behind its speedup
+    # and catches up drops a few more (CI saw 9). Five are enough to see it holding.
+    assert len(late) >= 5
     if target_ned is None:
         assert math.dist(late[0][2], late[-1][2]) < 1e-3, "the reference should be at rest"
     for p, v, reported in late:

@@ -202,3 +202,24 @@ def test_scaled_airframe():
     assert s.Ixx == pytest.approx(AF.Ixx * 0.8) and s.Iyy == pytest.approx(AF.Iyy * 1.2)
     assert s.Izz == AF.Izz and s.arm_length == pytest.approx(AF.arm_length * 1.1)
     assert math.isclose(AF.mass, 0.468)  # the original is untouched
+
+
+@pytest.mark.parametrize("backend", ["python", "numba"])
+@pytest.mark.parametrize("model", ["nonlinear", "linear"])
+def test_the_step_a_resting_vehicle_skips_is_the_one_it_would_have_taken(backend, model):
+    """At rest on the ground with the rotors stopped and no disturbance, Plant.step returns
+    the state without integrating; integrated, the step gives that same state, exactly."""
+    from quad_sitl.sitl.integrator import rk4_step
+    from quad_sitl.sitl.plant import ground_contact
+
+    rest = (3.0, -2.0, 0.0, 0.0, 0.0, 1.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    p = Plant(Airframe(), model, 1000.0, rest, backend)
+    integrated = rk4_step(p._f, 0.0, rest, p.dt, p._inputs, (0.0,) * 6, p.airframe)
+    assert integrated[2] < 0.0 and integrated[8] > -0.05  # below the ground, no impact
+    assert ground_contact(integrated) == rest
+    for _ in range(100):
+        assert p.step((0.0,) * 4, (0.0,) * 6) == rest
+    assert p.last_impact_speed == 0.0
+    # Rotors above hover speed are integrated: the vehicle leaves the ground.
+    climbing = p.step((700.0,) * 4, (0.0,) * 6)
+    assert climbing[2] > 0.0 and climbing[8] > 0.0

@@ -1,18 +1,19 @@
 """``quad-sitl bench``: the speed figures, measured here and now. A benchmark, not a test.
 
-1. headless: the nonlinear plant under the full cascade at default rates (physics 1 kHz,
-   attitude 500 Hz, position 250 Hz) flying a step in x, y, z and yaw, per plant backend;
-2. ``quad-sitl run --speedup max`` with default telemetry to one pymavlink client, on the
-   ground and flying (the cascade runs only when armed), and ``--speedup 100`` held while
-   flying, per plant backend;
-3. at 1x: tick lateness against the deadline and CPU use;
-4. first HEARTBEAT after launch;
-5. PARAM_REQUEST_LIST complete, and PARAM_SET -> PARAM_VALUE round trip at 1x;
-6. the batch stepper: N = 10 000 vehicles, each with its own airframe scaling, disturbance
-   seed and gains, in one compiled call;
-7. soak: a vehicle hovering under the paper's random disturbance for hours of simulated time
-   at full speed; tick p99 over its last simulated minute, its memory, and the stall a
-   disturbance PARAM_SET then causes.
+Items 1-6 are issue 16's targets, each printed with its target and a verdict:
+
+0. headless: the nonlinear plant under the full cascade at default rates, per backend, and the
+   compiled kernel (N = 1);
+1. ``run --speedup max``, one vehicle flying, default telemetry to one pymavlink client;
+2. ``run --speedup 100`` flying with MAVProxy and MAVSDK connected;
+3. at 1x: the share of ticks on time against a bare ``select`` loop at the same rate measured
+   in the same run, and the CPU of one vehicle hovering;
+4. ``run --count N`` at 1x: clocks against wall time and the on-time share, the largest N
+   that holds, and the speedup of ``--count 10 --speedup max``;
+5. the batch stepper, N = 10 000;
+6. PARAM_SET round trip against a bare write + fsync + rename of the same file on the disk;
+7. first HEARTBEAT after launch; 8. a 1000-item mission; 9. the live view's cost at 1x;
+10. soak: hours of simulated hover under the random disturbance at full speed.
 """
 
 from __future__ import annotations
@@ -32,9 +33,11 @@ from pathlib import Path
 from quad_sitl.autopilot.experiment import hover_state
 from quad_sitl.autopilot.simulation import Simulation
 from quad_sitl.mavlink_io.links import free_udp_port
+from quad_sitl.tools.child import cli_command
 from quad_sitl.tools.selftest import ack, start_vehicle
 
 TARGET_HEADLESS = 1000.0  # x real time (time issue; the foundation issue asked for 100)
+TARGET_MAX = 1000.0  # x real time: one vehicle flying at --speedup max (issue 16)
 
 
 def _machine() -> str:
@@ -212,13 +215,7 @@ def measure_run(
         m.wait_heartbeat(timeout=10)
         m.mav.heartbeat_send(6, 8, 0, 0, 0)
         if fly:
-            # What queued while the clients started fills the socket buffer; an ack arriving
-            # then would be dropped.
-            while m.recv_match(blocking=False) is not None:
-                pass
-            for cmd, params in ((176, (1, 4)), (400, (1,)), (22, (0, 0, 0, 0, 0, 0, 5.0))):
-                if ack(m, cmd, *params) != 0:
-                    raise RuntimeError(f"the vehicle refused command {cmd}")
+            _fly(m)
         if speedup != "max":
             # A paced loop that fell behind while the clients connected runs faster than its
             # speedup until it has caught up with its deadlines: that is not the rate it holds.
@@ -329,8 +326,9 @@ def _with_view(seconds: float, state: str, binary: str, driver: str) -> float:
     master = free_udp_port()
     view = subprocess.Popen(
         cli_command("view", "--master", f"udpin:127.0.0.1:{master}", "--port", "0"),
-        stdout=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     options = webdriver.ChromeOptions()
     options.binary_location = binary
     for arg in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage"):
@@ -350,6 +348,173 @@ def _with_view(seconds: float, state: str, binary: str, driver: str) -> float:
             browser.quit()
         view.terminate()
         view.wait(10)
+
+
+BARE_LOOP = """
+import select, socket, sys, time
+rate, seconds, warmup = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("127.0.0.1", 0))
+period, wall0, k, late = 1.0 / rate, time.monotonic(), 0, []
+while k * period < seconds + warmup:
+    deadline = wall0 + k * period
+    now = time.monotonic()
+    if now < deadline:
+        select.select([s], [], [], deadline - now)
+        continue
+    if k * period >= warmup:
+        late.append(now - deadline)
+    k += 1
+print(100.0 * sum(1 for v in late if v <= 1e-3) / len(late))
+"""
+
+
+def measure_bare_loop(seconds: float, rate_hz: float = 1000.0, warmup: float = 3.0) -> float:
+    """The share of ticks, in %, that a bare ``select`` loop paced like the vehicle's (tick k
+    at wall0 + k/rate, waiting in select on one socket) starts within 1 ms of its deadline:
+    what this machine allows any Python process, the floor of the vehicle's figure."""
+    out = subprocess.run(
+        [sys.executable, "-c", BARE_LOOP, str(rate_hz), str(seconds), str(warmup)],
+        capture_output=True,
+        text=True,
+        timeout=seconds + warmup + 30,
+        check=True,
+    )
+    return float(out.stdout)
+
+
+def _fly(m) -> None:
+    """GUIDED, arm and take off to 5 m: the cascade runs only when armed. What queued while
+    clients started fills the socket buffer, and an ack arriving then would be dropped, so it
+    is drained first; the acks may wait for a first compile (numba's cache is keyed by the
+    source files, so an edited plant compiles again, for seconds)."""
+    while m.recv_match(blocking=False) is not None:
+        pass
+    for cmd, params in ((176, (1, 4)), (400, (1,)), (22, (0, 0, 0, 0, 0, 0, 5.0))):
+        result = ack(m, cmd, *params, timeout=20.0)
+        if result != 0:
+            raise RuntimeError(f"the vehicle answered command {cmd} with {result}")
+
+
+def measure_tick_cpu(state: str, seconds: float = 5.0) -> float:
+    """CPU of one vehicle at 1x hovering at 5 m (cascade running), % of one core."""
+    port = free_udp_port()
+    m = _client(port)
+    proc = start_vehicle(Path(state), port)
+    try:
+        m.wait_heartbeat(timeout=10)
+        m.mav.heartbeat_send(6, 8, 0, 0, 0)
+        _fly(m)
+        time.sleep(3.0)
+        t0, w0 = _proc_cpu(proc.pid), time.monotonic()
+        time.sleep(seconds)
+        return (_proc_cpu(proc.pid) - t0) / (time.monotonic() - w0) * 100
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        m.close()
+
+
+def measure_fleet(n: int, seconds: float, state: str, speedup: str = "1") -> dict[str, float]:
+    """``run --count n`` with default telemetry, vehicles 1 and n watched by pymavlink on their
+    SDK ports: their clock rates (simulated over wall seconds, from SYSTEM_TIME) and vehicle
+    1's mean on-time share (its ON_TIME reports, the fleet's loop), after a warm-up."""
+    from pymavlink import mavutil
+
+    base = _free_block(n)
+    watched = {1: None, n: None}
+    links = {
+        i: mavutil.mavlink_connection(f"udpin:127.0.0.1:{base + i - 1}", source_system=255)
+        for i in watched
+    }
+    cmd = cli_command(
+        "run",
+        "--count",
+        str(n),
+        "--gcs-port",
+        str(free_udp_port()),
+        "--sdk-port",
+        str(base),
+        "--state-dir",
+        state,
+        "--quiet",
+        "--speedup",
+        speedup,
+    )
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for m in links.values():
+            if m.wait_heartbeat(timeout=60) is None:
+                raise RuntimeError(f"--count {n}: no heartbeat")
+        time.sleep(3.0)
+        for m in links.values():
+            while m.recv_match(blocking=False) is not None:
+                pass
+        first = {
+            i: (m.recv_match(type="SYSTEM_TIME", blocking=True, timeout=5), time.monotonic())
+            for i, m in links.items()
+        }
+        shares: list[float] = []
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            msg = links[1].recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=1)
+            if msg is not None and msg.name == "ON_TIME":
+                shares.append(msg.value)
+        out = {"n": n, "on_time_pct": statistics.mean(shares) if shares else math.nan}
+        for i, m in links.items():
+            while m.recv_match(blocking=False) is not None:
+                pass
+            last = m.recv_match(type="SYSTEM_TIME", blocking=True, timeout=5)
+            (f, w0) = first[i]
+            out[f"rate_{i}"] = (last.time_boot_ms - f.time_boot_ms) / 1000 / (time.monotonic() - w0)
+        return out
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        for m in links.values():
+            m.close()
+
+
+def _free_block(n: int) -> int:
+    for _ in range(200):
+        base = random.randrange(20000, 60000 - n)
+        socks = []
+        try:
+            for p in range(base, base + n):
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(sock)
+                sock.bind(("127.0.0.1", p))
+            return base
+        except OSError:
+            continue
+        finally:
+            for sock in socks:
+                sock.close()
+    raise RuntimeError("no block of free ports")
+
+
+def measure_bare_write(state: str, writes: int = 200) -> list[float]:
+    """Seconds for a bare write + fsync + rename of a parameter file of the vehicle's size,
+    in the same folder (the same disk): what durability costs before anything of ours."""
+    from quad_sitl.autopilot.params import format_param_file
+
+    text = format_param_file({"POS_Z_KP": 13.0, "SYSID_MYGCS": 255}, "bench")
+    path = Path(state) / "bench-bare.parm"
+    times = []
+    for _ in range(writes):
+        t0 = time.monotonic()
+        tmp = path.with_suffix(".tmp")
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        times.append(time.monotonic() - t0)
+    path.unlink()
+    return times
 
 
 def _cpu_of_idle_vehicle(state: str, seconds: float = 5.0) -> float:
@@ -456,8 +621,23 @@ def measure_mission(state: str, n_items: int = 1000, window: int = 5) -> dict[st
                 break
             seq = msg.seq
             cmd, frame = (16, 0) if seq == 0 else (16, 3)
-            m.mav.mission_item_int_send(m.target_system, 1, seq, frame, cmd, 0, 1, 0, 0, 0, 0,
-                                        lat0 + 100 * seq, lon0, 10.0, 0)  # fmt: skip
+            m.mav.mission_item_int_send(
+                m.target_system,
+                1,
+                seq,
+                frame,
+                cmd,
+                0,
+                1,
+                0,
+                0,
+                0,
+                0,
+                lat0 + 100 * seq,
+                lon0,
+                10.0,
+                0,
+            )
         upload = time.monotonic() - t0
 
         def download(in_flight: int) -> float:
@@ -477,8 +657,12 @@ def measure_mission(state: str, n_items: int = 1000, window: int = 5) -> dict[st
             m.mav.mission_ack_send(m.target_system, 1, 0, 0)
             return time.monotonic() - t0
 
-        return {"upload_s": upload, "download_1_s": download(1),
-                "download_window_s": download(window), "items": n_items}  # fmt: skip
+        return {
+            "upload_s": upload,
+            "download_1_s": download(1),
+            "download_window_s": download(window),
+            "items": n_items,
+        }
     finally:
         proc.terminate()
         proc.wait(10)
@@ -495,11 +679,17 @@ def _verdict(ok: bool) -> str:
 
 
 def run_bench(
-    duration: float, backend: str = "all", realtime_s: float = 10.0, soak_hours: float = 0.25
+    duration: float,
+    backend: str = "all",
+    realtime_s: float = 10.0,
+    soak_hours: float = 0.25,
+    fleet_sizes: tuple[int, ...] = (10, 25, 50, 100),
 ) -> int:
+    """Every figure of issue 16's targets (items 1-6) and the rest (7-10), each with its
+    target and a verdict."""
     print(f"quad-sitl bench, {time.strftime('%Y-%m-%d %H:%M')}; {_machine()}")
     backends = ["python", "numba"] if backend == "all" else [backend]
-    print(f"1. headless, nonlinear plant, full cascade, default rates ({duration:g} s simulated):")
+    print(f"0. headless, nonlinear plant, full cascade, default rates ({duration:g} s simulated):")
     notes = {"python": "the readable reference", "numba": "plant compiled, cascade in Python"}
     for b in backends:
         try:
@@ -517,49 +707,76 @@ def run_bench(
         f"{TARGET_HEADLESS:g}x; plant and cascade compiled: autopilot/batch.py, N = 1)"
     )
     with tempfile.TemporaryDirectory(prefix="quad-sitl-bench-") as state:
-        print("2. run --speedup max, default telemetry, one pymavlink client:")
+        print("1. run --speedup max, default telemetry, one pymavlink client:")
         for b in backends:
             ground = measure_run("max", 30.0, state, backend=b)
             hover = measure_run("max", 30.0, state, backend=b, fly=True)
             print(
-                f"   {b:<7} on the ground {ground:6.1f}x ({_verdict(ground >= 200)} 200x), "
-                f"flying {hover:6.1f}x ({_verdict(hover >= 200)} 200x)"
+                f"   {b:<7} flying {hover:6.1f}x ({_verdict(hover >= TARGET_MAX)} "
+                f"{TARGET_MAX:g}x); on the ground {ground:6.1f}x"
             )
         try:
             import MAVProxy  # noqa: F401
             import mavsdk  # noqa: F401
         except ImportError:
             print(
-                "   run --speedup 100 with MAVProxy and MAVSDK: not installed here "
+                "2. run --speedup 100 with MAVProxy and MAVSDK: not installed here "
                 "(pip install '.[test]')"
             )
         else:
-            for b in backends:
-                f_100 = measure_run("100", 500.0, state, with_clients=True, backend=b, fly=True)
-                print(
-                    f"   {b:<7} run --speedup 100, flying, MAVProxy and MAVSDK connected: "
-                    f"{f_100:.1f}x ({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %)"
-                )
+            f_100 = measure_run(
+                "100", 500.0, state, with_clients=True, backend=backends[0], fly=True
+            )
+            print(
+                f"2. run --speedup 100, flying, MAVProxy and MAVSDK connected ({backends[0]}): "
+                f"{f_100:.1f}x ({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %)"
+            )
+        bare = measure_bare_loop(realtime_s)
         rt = measure_realtime(realtime_s, state)
+        cpu = measure_tick_cpu(state)
         print(
             f"3. at 1x over {rt['seconds']:.0f} s: {rt['on_time_pct']:.2f} % of ticks start "
-            f"within 1 ms of their deadline ({_verdict(rt['on_time_pct'] >= 99.9)} 99.9 %); "
+            f"within 1 ms of their deadline, a bare select loop at the same rate "
+            f"{bare:.2f} % ({_verdict(bare - rt['on_time_pct'] <= 0.5)} within 0.5 points); "
             f"tick period mean {rt['period_mean_ms']:.3f} ms, worst per-second p99 "
             f"{rt['period_p99_ms']:.2f} ms, max {rt['period_max_ms']:.1f} ms, "
-            f"{rt['overruns']:.0f} overruns; idle CPU {rt['cpu_pct']:.1f} % of one core "
-            f"({_verdict(rt['cpu_pct'] <= 30)} 30 %)"
+            f"{rt['overruns']:.0f} overruns; CPU hovering {cpu:.1f} % of one core "
+            f"({_verdict(cpu <= 10)} 10 %), idle on the ground {rt['cpu_pct']:.1f} %"
+        )
+        single = rt["on_time_pct"]
+        print(
+            f"4. run --count N at 1x, default telemetry, {realtime_s:g} s each (vehicles 1 and "
+            f"N watched; single vehicle {single:.2f} % on time):"
+        )
+        largest = 0
+        for n in fleet_sizes:
+            f = measure_fleet(n, realtime_s, state)
+            rates = [f[f"rate_{i}"] for i in (1, n)]
+            holds = all(abs(r - 1) <= 0.01 for r in rates) and single - f["on_time_pct"] <= 1
+            largest = n if holds else largest
+            print(
+                f"   N = {n:<4} clocks {rates[0]:.4f}x, {rates[-1]:.4f}x wall; on time "
+                f"{f['on_time_pct']:.2f} % ({_verdict(holds)} within 1 % and 1 point)"
+            )
+        fast = measure_fleet(min(10, max(fleet_sizes)), realtime_s, state, speedup="max")
+        print(
+            f"   largest N holding 1x: {largest or 'none measured'} (target 100); "
+            f"--count {fast['n']} --speedup max: {fast['rate_1']:.1f}x"
+        )
+        list_s, rtts = measure_params(state)
+        bare_w = measure_bare_write(state)
+        p99, p99_bare = _p99(rtts), _p99(bare_w)
+        print(
+            f"6. PARAM_SET round trip over {len(rtts)}: median {statistics.median(rtts) * 1e3:.2f}"
+            f" ms, p99 {p99 * 1e3:.2f} ms; a bare write + fsync + rename of the file on the "
+            f"same disk p99 {p99_bare * 1e3:.2f} ms ({_verdict(p99 - p99_bare <= 0.002)} "
+            f"within 2 ms); PARAM_REQUEST_LIST complete in {list_s * 1e3:.0f} ms "
+            f"({_verdict(list_s <= 0.1)} 100 ms)"
         )
         hb = measure_first_heartbeat(state)
         print(
-            f"4. first HEARTBEAT after launch: {', '.join(f'{t:.2f}' for t in hb)} s "
+            f"7. first HEARTBEAT after launch: {', '.join(f'{t:.2f}' for t in hb)} s "
             f"({_verdict(max(hb) <= 1.0)} 1.0 s)"
-        )
-        list_s, rtts = measure_params(state)
-        print(
-            f"5. PARAM_REQUEST_LIST complete in {list_s * 1e3:.0f} ms "
-            f"({_verdict(list_s <= 0.1)} 100 ms); PARAM_SET round trip over {len(rtts)}: "
-            f"median {statistics.median(rtts) * 1e3:.2f} ms, p99 {_p99(rtts) * 1e3:.2f} ms "
-            f"({_verdict(_p99(rtts) <= 0.005)} 5 ms)"
         )
         mission = measure_mission(state)
         print(
@@ -573,24 +790,24 @@ def run_bench(
         if isinstance(cost, str):
             print(f"9. the live view's cost at 1x: not measured, {cost}")
         else:
-            bare, viewed = (statistics.mean(c) for c in cost)
+            bare_v, viewed = (statistics.mean(c) for c in cost)
             runs = "; ".join(f"{a:.1f} / {b:.1f}" for a, b in zip(*cost, strict=True))
             print(
-                f"9. at 1x, on-time ticks {bare:.2f} % without the live view, {viewed:.2f} % "
+                f"9. at 1x, on-time ticks {bare_v:.2f} % without the live view, {viewed:.2f} % "
                 f"with quad-sitl view receiving and its page open in headless Chromium "
-                f"({_verdict(bare - viewed <= 0.5)} within 0.5 points; runs without / with: "
+                f"({_verdict(bare_v - viewed <= 0.5)} within 0.5 points; runs without / with: "
                 f"{runs})"
             )
     steps = measure_batch(10_000, 0.5)
     print(
-        f"6. batch stepper, N = 10 000: {steps / 1e6:.2f} million vehicle-steps per second "
+        f"5. batch stepper, N = 10 000: {steps / 1e6:.2f} million vehicle-steps per second "
         f"({_verdict(steps >= 1e7)} 10 million; best of three)"
     )
     if soak_hours > 0:
         k = measure_soak(soak_hours)
         grew = k["rss_end_mb"] - k["rss_start_mb"]
         print(
-            f"7. soak, {k['hours']:.2f} h simulated under the random disturbance: tick p99 "
+            f"10. soak, {k['hours']:.2f} h simulated under the random disturbance: tick p99 "
             f"{k['p99_first_ms']:.3f} ms in the first minute, {k['p99_last_ms']:.3f} ms in the "
             f"last ({_verdict(k['p99_last_ms'] <= 1.2 * k['p99_first_ms'] + 0.01)} no growth); "
             f"memory {k['rss_start_mb']:.0f} -> {k['rss_end_mb']:.0f} MB "

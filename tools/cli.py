@@ -173,7 +173,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from quad_sitl.tools.bench_sweep import run_sweep_bench
 
         return run_sweep_bench(args.sweep, args.cluster_samples, args.max_workers)
-    return run_bench(args.duration, args.backend, args.realtime_seconds, args.soak_hours)
+    try:
+        sizes = tuple(int(n) for n in args.fleet_sizes.split(","))
+    except ValueError:
+        raise UserError(f"--fleet-sizes {args.fleet_sizes!r}: expected counts like 10,25") from None
+    if not all(1 <= n <= 200 for n in sizes):
+        raise UserError(f"--fleet-sizes {args.fleet_sizes!r}: each count must be in 1..200")
+    return run_bench(args.duration, args.backend, args.realtime_seconds, args.soak_hours, sizes)
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -372,6 +378,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.25,
         metavar="H",
         help="simulated hours of the soak item, at full speed (default 0.25; 0 skips it)",
+    )
+    p.add_argument(
+        "--fleet-sizes",
+        default="10,25,50,100",
+        metavar="N,N,...",
+        help="vehicle counts of item 4, run --count N at 1x (default 10,25,50,100)",
     )
     p.add_argument("--cluster-samples", type=int, default=8000, metavar="N")
     p.add_argument("--max-workers", type=int, default=4, metavar="N")

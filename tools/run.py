@@ -39,6 +39,46 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--sysid", type=int, metavar="ID", help="system id (default 1+instance)")
     p.add_argument(
+        "--count",
+        type=int,
+        metavar="N",
+        help="N vehicles in this one process: vehicle i has system id 1+i and sends to "
+        "--gcs-port and to --sdk-port + i",
+    )
+    p.add_argument(
+        "--spacing",
+        type=float,
+        default=5.0,
+        metavar="M",
+        help="with --count: metres between the vehicles' homes (default 5)",
+    )
+    p.add_argument(
+        "--grid",
+        action="store_true",
+        help="with --count: homes on a square grid instead of a line east",
+    )
+    p.add_argument(
+        "--each",
+        action="append",
+        default=[],
+        metavar="I:NAME=VALUE",
+        help="with --count: set a parameter of vehicle I alone (repeatable)",
+    )
+    p.add_argument(
+        "--gcs-port",
+        type=int,
+        default=GCS_PORT,
+        metavar="PORT",
+        help=f"the ground-station port on 127.0.0.1 (default {GCS_PORT})",
+    )
+    p.add_argument(
+        "--sdk-port",
+        type=int,
+        default=SDK_PORT,
+        metavar="PORT",
+        help=f"the first SDK port on 127.0.0.1, + instance (default {SDK_PORT})",
+    )
+    p.add_argument(
         "--out",
         action="append",
         default=[],
@@ -102,8 +142,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def build(args: argparse.Namespace):
     """The vehicle, its server, and what to print; raises InputError for user mistakes."""
-    from quad_sitl.sitl.airframe import Airframe, load_airframe
-
+    if getattr(args, "count", None) is not None:
+        raise InputError("build() makes one vehicle: --count is build_fleet()'s")
     if args.instance < 0 or args.instance > 200:
         raise InputError(f"--instance must be in 0..200, got {args.instance}")
     sysid = args.sysid if args.sysid is not None else 1 + args.instance
@@ -111,18 +151,116 @@ def build(args: argparse.Namespace):
         raise InputError(f"--sysid must be in 1..255, got {sysid}")
     home = frames.parse_home(args.home) if args.home else frames.Home()
     outs = [parse_endpoint(o, "out", args.allow_remote) for o in args.out] or [
-        Endpoint("out", "127.0.0.1", GCS_PORT),
-        Endpoint("out", "127.0.0.1", SDK_PORT + args.instance),
+        Endpoint("out", "127.0.0.1", args.gcs_port),
+        Endpoint("out", "127.0.0.1", args.sdk_port + args.instance),
     ]
     listens = [parse_endpoint(x, "listen", args.allow_remote) for x in args.listen]
     if getattr(args, "view", False):
         from quad_sitl.tools.view import VIEW_PORT
 
         outs.append(Endpoint("out", "127.0.0.1", VIEW_PORT))
+    state_dir = _state_dir(args)
+    mission_items = _mission(args)
+    vehicle, links, recorder, store, warnings = _vehicle(
+        args, sysid, home, outs + listens, state_dir, parse_assignments(args.set)
+    )
+    if mission_items is not None:
+        vehicle.missions.replace_mission(mission_items)
+    server = Server(vehicle, links, parse_speedup(args.speedup))
+    warning = "; ".join(warnings) if warnings else None
+    for text in warnings:
+        vehicle.statustext(text[:STATUSTEXT_MAX], "warning")
+    return server, vehicle, outs, listens, warning, recorder, store
 
+
+def build_fleet(args: argparse.Namespace):
+    """``--count N`` vehicles in one ``Fleet``: vehicle i has system id 1+i, sends to the
+    ground-station port and to SDK port ``--sdk-port`` + i, and has its home ``--spacing`` m
+    from the last, east along a line or on a grid (``--grid``). Returns the fleet and, per
+    vehicle, (vehicle, outs, recorder); raises InputError for user mistakes."""
+    from quad_sitl.mavlink_io.fleet import Fleet
+
+    n = args.count
+    if not 1 <= n <= 200:
+        raise InputError(f"--count must be in 1..200, got {n}")
+    for flag, given in (("--out", args.out), ("--listen", args.listen), ("--sysid", args.sysid),
+                        ("--instance", args.instance), ("--mission", args.mission),
+                        ("--view", args.view)):  # fmt: skip
+        if given:
+            raise InputError(f"{flag} is for one vehicle; with --count each vehicle i sends to "
+                             "--gcs-port and --sdk-port + i")  # fmt: skip
+    if not 0.0 <= args.spacing <= 10_000.0:
+        raise InputError(f"--spacing must be in 0..10000 m, got {args.spacing:g}")
+    if args.sdk_port + n - 1 > 65535:
+        raise InputError(f"--sdk-port {args.sdk_port} + {n} vehicles passes port 65535")
+    per_vehicle = _each(args.each, n)
+    base = frames.parse_home(args.home) if args.home else frames.Home()
+    state_dir = _state_dir(args)
+    common = parse_assignments(args.set)
+    members, shown = [], []
+    columns = math.ceil(math.sqrt(n)) if args.grid else n
+    try:
+        for i in range(n):
+            north = -(i // columns) * args.spacing  # rows go south, columns east
+            east = (i % columns) * args.spacing
+            home = frames.offset_home(base, north, east)
+            outs = [Endpoint("out", "127.0.0.1", args.gcs_port),
+                    Endpoint("out", "127.0.0.1", args.sdk_port + i)]  # fmt: skip
+            values = {**common, **per_vehicle.get(i, {})}
+            vehicle, links, recorder, _, warnings = _vehicle(
+                args, 1 + i, home, outs, state_dir, values
+            )
+            for text in warnings:
+                vehicle.statustext(text[:STATUSTEXT_MAX], "warning")
+                print(f"quad-sitl: warning: sysid {1 + i}: {text}", file=sys.stderr, flush=True)
+            members.append((vehicle, links))
+            shown.append((vehicle, outs, recorder))
+    except BaseException:
+        for _, links in members:  # a later vehicle failed: close what the others opened
+            for link in links:
+                link.close()
+        raise
+    return Fleet(members, parse_speedup(args.speedup)), shown
+
+
+def _each(items: list[str], n: int) -> dict[int, dict[str, float | int]]:
+    """``--each I:NAME=VALUE`` as {vehicle index: {name: value}}."""
+    out: dict[int, dict[str, float | int]] = {}
+    for item in items:
+        index, sep, assignment = item.partition(":")
+        if not sep or not index.strip().isdigit():
+            raise InputError(f"--each {item!r}: expected I:NAME=VALUE, I the vehicle's index")
+        i = int(index)
+        if not 0 <= i < n:
+            raise InputError(f"--each {item!r}: vehicle index {i} is not in 0..{n - 1}")
+        out.setdefault(i, {}).update(parse_assignments([assignment]))
+    return out
+
+
+def _state_dir(args: argparse.Namespace) -> Path:
     state_dir = Path(args.state_dir)
     if not state_dir.is_dir():
         raise InputError(f"--state-dir {state_dir} is not a directory")
+    return state_dir
+
+
+def _mission(args: argparse.Namespace):
+    if not args.mission:
+        return None
+    path = Path(args.mission)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"--mission {path}: cannot be read: {exc}") from None
+    return parse_wpl(text, str(path))  # InputError names the line
+
+
+def _vehicle(args, sysid: int, home, endpoints: list[Endpoint], state_dir: Path, values: dict):
+    """One MAVLink vehicle: parameters (defaults, its saved file, --params, then ``values``),
+    flight controller, signing, links to ``endpoints``, log. Returns (vehicle, links,
+    recorder, store, warnings)."""
+    from quad_sitl.sitl.airframe import Airframe, load_airframe
+
     store = ParamStore(state_dir / f"quad-sitl-sys{sysid}.parm")
     saved, warning = store.load()
     warnings = [warning] if warning else []
@@ -131,20 +269,11 @@ def build(args: argparse.Namespace):
         notes: list[str] = []
         params.update(read_param_file(args.params, notes))
         warnings += notes
-    mission_items = None
-    if args.mission:
-        path = Path(args.mission)
-        try:
-            text = path.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"--mission {path}: cannot be read: {exc}") from None
-        mission_items = parse_wpl(text, str(path))  # InputError names the line
-    params.update(parse_assignments(args.set))
+    params.update(values)
     airframe = load_airframe(args.airframe) if args.airframe else Airframe()
     fc = FlightController(params, airframe, backend=args.backend)
     if params.changed() != saved:
         store.save(params.changed())
-
     signing = None
     if args.signing_key:
         signing = Signing(
@@ -152,25 +281,71 @@ def build(args: argparse.Namespace):
         )
     links: list[UdpLink] = []
     try:
-        for e in outs + listens:
+        for e in endpoints:
             links.append(UdpLink(e, sysid, 1))
         recorder = TlogWriter(Path(args.log), sysid, lambda: fc.t) if args.log else None
     except OSError as exc:
         for link in links:  # a later link or the log failed: close what was opened
             link.close()
-        raise InputError(f"cannot open {e if len(links) < len(outs + listens) else 'the log'}: "
+        raise InputError(f"cannot open {e if len(links) < len(endpoints) else 'the log'}: "
                          f"{exc}") from None  # fmt: skip
     files = MissionFiles(state_dir, sysid)
     vehicle = MavlinkVehicle(fc, sysid, home, store, recorder, signing=signing,
                              mission_files=files)  # fmt: skip
-    warnings += vehicle.load_warnings
-    if mission_items is not None:
-        vehicle.missions.replace_mission(mission_items)
-    server = Server(vehicle, links, parse_speedup(args.speedup))
-    warning = "; ".join(warnings) if warnings else None
-    for text in warnings:
-        vehicle.statustext(text[:STATUSTEXT_MAX], "warning")
-    return server, vehicle, outs, listens, warning, recorder, store
+    return vehicle, links, recorder, store, warnings + vehicle.load_warnings
+
+
+def _run_fleet(args: argparse.Namespace) -> int:
+    fleet, shown = build_fleet(args)
+    first, last = shown[0][0].system_id, shown[-1][0].system_id
+    print(
+        f"quad-sitl: {len(shown)} vehicles, sysid {first}..{last} (ArduCopter identity, "
+        f"MAVLink 2), all sending to udp:127.0.0.1:{args.gcs_port}; vehicle i also to "
+        f"udp:127.0.0.1:{args.sdk_port}+i (udp:127.0.0.1:{args.sdk_port}.."
+        f"{args.sdk_port + len(shown) - 1})",
+        flush=True,
+    )
+
+    def stop(signum, frame):
+        fleet.running = False
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+
+    def report(f, stats: dict) -> None:
+        if not args.quiet:
+            print(fleet_status_line(f, stats), flush=True)
+        for v in f.vehicles:
+            v.flush_log()
+
+    try:
+        fleet.run(args.duration, report)
+    finally:
+        for v, _, recorder in shown:
+            if v.signing is not None:
+                v.signing.save()
+            if recorder is not None:
+                recorder.close()
+        for link in fleet.links:
+            link.close()
+    return 0
+
+
+def fleet_status_line(fleet, stats: dict) -> str:
+    ms = fleet.members
+    armed = sum(1 for m in ms if m.failed is None and m.vehicle.fc.armed)
+    flying = sum(1 for m in ms if m.failed is None and m.vehicle.fc.flying)
+    stopped = [str(m.vehicle.system_id) for m in ms if m.failed is not None]
+    clients = sum(link.live_peers() for link in fleet.links)
+    return (
+        f"t={(fleet.world_tick * fleet.dt):8.1f}s {len(ms)} vehicles: {armed} armed, "
+        f"{flying} flying"
+        + (f", STOPPED sysid {','.join(stopped)}" if stopped else "")
+        + f"  clients {clients}  tick {stats['period_mean_ms']:.3f}/{stats['period_p99_ms']:.2f}/"
+        f"{stats['period_max_ms']:.1f} ms mean/p99/max, {stats['overruns']} overruns, "
+        f"x{stats['speedup']:.1f}, clock {stats['clock_err_ms']:+.2f} ms, "
+        f"{stats['load_pct']:.0f}% cpu"
+    )
 
 
 def _start_view(args: argparse.Namespace):
@@ -253,6 +428,8 @@ def status_line(vehicle: MavlinkVehicle, stats: dict, links: list) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    if args.count is not None:
+        return _run_fleet(args)
     server, vehicle, outs, listens, warning, recorder, _ = build(args)
     print(connect_help(outs, listens, vehicle.system_id, vehicle.signing is not None), flush=True)
     if warning:

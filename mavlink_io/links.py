@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import errno
 import ipaddress
+import random
 import socket
 import time
 from dataclasses import dataclass, field
@@ -40,6 +41,27 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def free_udp_block(n: int) -> int:
+    """The first of ``n`` consecutive UDP ports on loopback that are free right now (the SDK
+    ports of ``run --count n``, in tests and the bench)."""
+    rng = random.Random()
+    for _ in range(200):
+        base = rng.randrange(20000, 60000 - n)
+        socks = []
+        try:
+            for port in range(base, base + n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", port))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise OSError(f"no {n} consecutive free UDP ports on loopback")
 
 
 def parse_endpoint(text: str, kind: str, allow_remote: bool = False) -> Endpoint:

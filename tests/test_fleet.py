@@ -10,32 +10,13 @@ import sys
 import time
 
 import pytest
-from quad_sitl.mavlink_io.links import free_udp_port
+from quad_sitl.mavlink_io.links import free_udp_block, free_udp_port
 from quad_sitl.sitl.errors import InputError
 from quad_sitl.tools.child import cli_command
 from quad_sitl.tools.cli import build_parser
 from quad_sitl.tools.run import build_fleet
 
 from tests.conftest import ROOT
-
-
-def free_port_block(n: int) -> int:
-    """The first of ``n`` consecutive UDP ports on loopback that are free now."""
-    for _ in range(200):
-        base = random.randrange(20000, 60000 - n)
-        socks = []
-        try:
-            for p in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no block of free ports")
 
 
 def _fleet(tmp_path, n: int, *extra: str):
@@ -47,7 +28,7 @@ def _fleet(tmp_path, n: int, *extra: str):
             "--gcs-port",
             str(free_udp_port()),
             "--sdk-port",
-            str(free_port_block(n)),
+            str(free_udp_block(n)),
             "--state-dir",
             str(tmp_path),
             *extra,
@@ -150,7 +131,7 @@ def test_vehicles_at_another_rate_keep_the_worlds_time(tmp_path):
 
 class FleetProcess:
     def __init__(self, tmp_path, n: int, *extra: str) -> None:
-        self.sdk = free_port_block(n)
+        self.sdk = free_udp_block(n)
         self.log = (tmp_path / "fleet.log").open("w")
         self.proc = subprocess.Popen(
             cli_command(

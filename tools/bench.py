@@ -32,7 +32,7 @@ from pathlib import Path
 
 from quad_sitl.autopilot.experiment import hover_state
 from quad_sitl.autopilot.simulation import Simulation
-from quad_sitl.mavlink_io.links import free_udp_port
+from quad_sitl.mavlink_io.links import free_udp_block, free_udp_port
 from quad_sitl.tools.child import cli_command
 from quad_sitl.tools.selftest import ack, start_vehicle
 
@@ -421,7 +421,7 @@ def measure_fleet(n: int, seconds: float, state: str, speedup: str = "1") -> dic
     1's mean on-time share (its ON_TIME reports, the fleet's loop), after a warm-up."""
     from pymavlink import mavutil
 
-    base = _free_block(n)
+    base = free_udp_block(n)
     watched = {1: None, n: None}
     links = {
         i: mavutil.mavlink_connection(f"udpin:127.0.0.1:{base + i - 1}", source_system=255)
@@ -476,24 +476,6 @@ def measure_fleet(n: int, seconds: float, state: str, speedup: str = "1") -> dic
             proc.kill()
         for m in links.values():
             m.close()
-
-
-def _free_block(n: int) -> int:
-    for _ in range(200):
-        base = random.randrange(20000, 60000 - n)
-        socks = []
-        try:
-            for p in range(base, base + n):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("127.0.0.1", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-    raise RuntimeError("no block of free ports")
 
 
 def measure_bare_write(state: str, writes: int = 200) -> list[float]:

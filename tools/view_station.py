@@ -134,6 +134,8 @@ class Station:
         self.mission: list[tuple[float, float]] = []  # (north, east) m of positioned items
         self.fence: dict = {"polygon": [], "circles": []}
         self._downloads: dict[int, Download] = {}
+        self._mission_items: list = []  # MISSION_ITEM_INT as downloaded, placed by _place_plans
+        self._fence_items: list = []
         self._attitude_hold: tuple[float, float, list[float]] | None = None  # until, resend, q
         self._last_beat = -math.inf
         self._last_track_t = -math.inf
@@ -331,9 +333,9 @@ class Station:
             e = math.radians(item.y / 1e7 - lon0) * EARTH_RADIUS * math.cos(math.radians(lat0))
             return n, e
 
-        items = getattr(self, "_mission_items", [])
+        items = self._mission_items
         self.mission = [ne(i) for i in items if i.seq > 0 and (i.x or i.y)]
-        fence = getattr(self, "_fence_items", [])
+        fence = self._fence_items
         self.fence = {
             "polygon": [ne(i) for i in fence if i.command == FENCE_VERTEX],
             "circles": [(*ne(i), i.param1) for i in fence if i.command == FENCE_CIRCLE],

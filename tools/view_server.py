@@ -190,9 +190,7 @@ class ViewServer:
         new_att = min(st.att_count - att, len(st.att_rows)) if not reset else len(st.att_rows)
         new_ev = min(st.event_count - ev, len(st.events))
         ws.sent = (st.epoch, st.pos_count, st.att_count, st.event_count)
-        snap = st.snapshot()
-        if ws.frames % TRACK_EVERY:
-            snap.pop("track")
+        snap = st.snapshot(track=ws.frames % TRACK_EVERY == 0)  # the track is copied only then
         ws.frames += 1
         frame = {
             "reset": reset,

@@ -499,9 +499,10 @@ class Station:
 
     # --- what the page draws --------------------------------------------------------------
 
-    def snapshot(self) -> dict:
-        """The state the page shows besides the plots."""
-        return {
+    def snapshot(self, track: bool = True) -> dict:
+        """The state the page shows besides the plots; the track (up to TRACK_POINTS points)
+        only when ``track``."""
+        out = {
             "connected": self.connected,
             "lost": self.was_lost or (self.last_seen is not None and not self.connected),
             "status": dict(self.status),
@@ -509,10 +510,12 @@ class Station:
             "metrics": self.metrics,
             "params": {n: self.params[n] for n in (*SETTABLE, "ATT_D_MODE") if n in self.params},
             "heading": self.heading,
-            "track": list(self.track),
             "mission": self.mission,
             "fence": self.fence,
         }
+        if track:
+            out["track"] = list(self.track)
+        return out
 
 
 def _trim(rows: deque, t: float) -> None:

@@ -502,3 +502,45 @@ def test_messages_from_another_system_or_a_ground_station_are_not_the_vehicle(st
     assert station.target is None
     with pytest.raises(InputError, match="no vehicle"):
         station.request({"op": "arm"})
+
+
+def test_the_echo_of_a_param_set_is_its_own_value_not_one_of_the_list_still_coming():
+    from quad_sitl.tools.view_station import ECHO_WAIT_S, Station
+
+    now = [100.0]
+    station = Station(f"udpin:127.0.0.1:{free_udp_port()}", clock=lambda: now[0])
+    try:
+        v = _Vehicle()
+        M = v.M
+        station._handle(v("heartbeat", M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, *HB))
+
+        def value(name: str, x: float):
+            station._handle(v("param_value", name.encode(), x, M.MAV_PARAM_TYPE_REAL32, 60, 3))
+
+        def echoes():
+            return [(e["name"], e["value"]) for e in station.events if e["kind"] == "echo"]
+
+        station.request({"op": "set", "name": "POS_X_KP", "value": 12.0})
+        value("POS_X_KP", 13.0)  # the list asked for at connect, sent before the set arrived
+        station.poll()
+        assert echoes() == []
+        value("POS_X_KP", 12.0)
+        assert echoes() == [("POS_X_KP", 12.0)]
+        # A set the vehicle refuses is answered with the value it kept: that is the echo, once
+        # the value asked for has had ECHO_WAIT_S to come.
+        station.request({"op": "set", "name": "POS_Y_KP", "value": 11.0})
+        value("POS_Y_KP", 13.0)
+        now[0] += ECHO_WAIT_S * 0.5
+        station.poll()
+        assert echoes() == [("POS_X_KP", 12.0)]
+        now[0] += ECHO_WAIT_S
+        station.poll()
+        assert echoes() == [("POS_X_KP", 12.0), ("POS_Y_KP", 13.0)]
+        # No answer at all is said, not waited on for ever.
+        station.request({"op": "set", "name": "POS_Z_KP", "value": 5.0})
+        now[0] += 10.0
+        station.last_seen = now[0]
+        station.poll()
+        assert "PARAM_SET POS_Z_KP: no answer from the vehicle" in station.events[-1]["text"]
+    finally:
+        station.conn.close()

@@ -41,6 +41,7 @@ TRACK_EVERY_S = 0.2  # s of vehicle time between track points
 STEP_JUMP = 1e-3
 ATTITUDE_HOLD_S = 3.0  # s an attitude step is held (resent) before the position hold returns
 ATTITUDE_RESEND_S = 0.2  # wall s between resends of a held attitude target
+ECHO_WAIT_S = 1.0  # wall s a PARAM_SET waits for its own value before another is its answer
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 PLOTTED = (
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
@@ -65,6 +66,15 @@ class Step:
     t0: float
     y0: float
     amplitude: float
+
+
+@dataclass
+class PendingSet:
+    """A PARAM_SET sent and not yet answered."""
+
+    value: float  # the value asked for
+    sent: float  # wall s it was sent
+    other: float | None = None  # another value of the name seen since (the answer, if no echo)
 
 
 @dataclass
@@ -139,7 +149,7 @@ class Station:
         self._attitude_hold: tuple[float, float, list[float]] | None = None  # until, resend, q
         self._last_beat = -math.inf
         self._last_track_t = -math.inf
-        self._pending_set: dict[str, float] = {}
+        self._pending_set: dict[str, PendingSet] = {}
 
     # --- the link ---------------------------------------------------------------------------
 
@@ -170,6 +180,7 @@ class Station:
             self.was_lost = True
         self._hold_attitude(now)
         self._continue_downloads(now)
+        self._settle_pending_sets(now)
         return n
 
     def _handle(self, msg) -> None:
@@ -267,11 +278,32 @@ class Station:
                 self.ref["yaw"] = yaw
 
     def _on_param_value(self, msg) -> None:
+        # A PARAM_VALUE of the name is not yet the answer to its PARAM_SET: one of the list
+        # asked for at connect may still be in flight with the old value. So the echo is the
+        # value asked for; another value is the answer only if that does not come within
+        # ECHO_WAIT_S (a refused or clamped set, which the vehicle answers with what it kept).
         name = msg.param_id
-        self.params[name] = float(msg.param_value)
-        if name in self._pending_set:
+        value = float(msg.param_value)
+        self.params[name] = value
+        pending = self._pending_set.get(name)
+        if pending is None:
+            return
+        if np.float32(value) == np.float32(pending.value):
             self._pending_set.pop(name)
-            self._event(kind="echo", name=name, value=float(msg.param_value))
+            self._event(kind="echo", name=name, value=value)
+        else:
+            pending.other = value
+
+    def _settle_pending_sets(self, now: float) -> None:
+        for name, pending in list(self._pending_set.items()):
+            if now - pending.sent < ECHO_WAIT_S:
+                continue
+            if pending.other is not None:
+                self._pending_set.pop(name)
+                self._event(kind="echo", name=name, value=pending.other)
+            elif now - pending.sent > LOST_AFTER_S:
+                self._pending_set.pop(name)
+                self._event(kind="text", text=f"PARAM_SET {name}: no answer from the vehicle")
 
     def _on_statustext(self, msg) -> None:
         self._event(kind="text", text=msg.text)
@@ -400,7 +432,7 @@ class Station:
             value = check_setting(str(name), req.get("value"))
             self._need_vehicle()
             ptype = M.MAV_PARAM_TYPE_INT32 if SPECS[name].kind is int else M.MAV_PARAM_TYPE_REAL32
-            self._pending_set[name] = value
+            self._pending_set[name] = PendingSet(value, self.clock())
             self.conn.mav.param_set_send(*self.target, name.encode(), value, ptype)
             return f"PARAM_SET {name} {value:g}"
         self._need_vehicle()

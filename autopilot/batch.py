@@ -25,7 +25,7 @@ import numba
 import numpy as np
 from quad_sitl.autopilot import attitude, mixer
 from quad_sitl.autopilot.attitude import YAW_ERROR_MAX
-from quad_sitl.autopilot.cascade import Reference
+from quad_sitl.autopilot.cascade import ATTITUDE_REF_MAX, Reference
 from quad_sitl.autopilot.compensator import DisturbanceObserver, channels, position_inputs
 from quad_sitl.autopilot.gains import Limits
 from quad_sitl.autopilot.params import GAIN_NAMES, ParameterSet
@@ -59,24 +59,34 @@ def _columns(*blocks: tuple[str, int]) -> tuple[dict[str, int], int]:
 # target (phi_r, theta_r, psi_r, phid_r, thetad_r, u_z), t_pos, has_t_pos, tick, then the
 # compensator: 6 observers x (v_prev, x1, x1') in the order x y z roll pitch yaw, the x, y, z
 # observer inputs at the last position tick, and the virtual inputs last applied.
+# The vehicle's chunks (autopilot/chunk.py) add: the yaw-rate reference's heading and whether
+# it is set, the rotor command as the mixer gave it (before the plant's clip), the virtual
+# inputs (u_z, u_phi, u_theta, u_psi) and the last touchdown's speed.
 STATE_COLUMNS, N_STATE = _columns(
-    ("X", 12), ("OMEGA", 4), ("SHAPER", 15), ("TARGET", 6), ("T_POS", 1), ("HAS_T_POS", 1),
-    ("TICK", 1), ("OBS", 18), ("U_THEN", 3), ("APPLIED", 4),
+    ("X", 12), ("OMEGA", 4), ("SHAPER", 15), ("TARGET", 7), ("T_POS", 1), ("HAS_T_POS", 1),
+    ("TICK", 1), ("OBS", 18), ("U_THEN", 3), ("APPLIED", 4), ("PSI_R", 1), ("HAS_PSI_R", 1),
+    ("COMMAND", 4), ("U", 4), ("IMPACT", 1),
 )  # fmt: skip
 X, OMEGA, SHAPER, TARGET = (STATE_COLUMNS[n] for n in ("X", "OMEGA", "SHAPER", "TARGET"))
 T_POS, HAS_T_POS, TICK = (STATE_COLUMNS[n] for n in ("T_POS", "HAS_T_POS", "TICK"))
 OBS, U_THEN, APPLIED = (STATE_COLUMNS[n] for n in ("OBS", "U_THEN", "APPLIED"))
+PSI_R, HAS_PSI_R, COMMAND, U, IMPACT = (
+    STATE_COLUMNS[n] for n in ("PSI_R", "HAS_PSI_R", "COMMAND", "U", "IMPACT")
+)
 N_COMP = 9  # per observer: (on, b·dt, f², a11, a12, a21, a22, b1, b2)
 # Parameter row: the reference (x, y, z, psi), the twelve gains in GAIN_NAMES order, the
 # limits one by one, the nominal airframe (mass, k_f, k_tau, omega_max), the plant's
 # (sitl.fast.airframe_vector's order, then omega_max), the loop periods in ticks and the step
 # (n_pos, n_att, dt), the disturbance (kind, 6 peaks, t0, rate, freq), the observers.
+# The reference's other fields and kinds (cascade.Reference: phi, theta, vx, vy, vz, thrust,
+# psi_rate, then XY, Z and Yaw as numbers), the shaper limits the reference flies under on xy
+# and on z (vel_up, vel_dn, acc_max, k, w_f: Cascade.limits_for), and whether it is armed.
 PARAM_COLUMNS, N_PARAM = _columns(
     ("REF", 4), ("GAINS", 12), ("TILT_MAX", 1), ("THR_MIN", 1), ("THR_MAX", 1), ("Z_FF", 1),
-    ("Z_TILT", 1), ("ERR_RATE_D", 1), ("SHAPING", 1), ("VEL_XY", 1), ("VEL_UP", 1),
-    ("VEL_DN", 1), ("ACC_MAX", 1),
-    ("SHAPE_K", 1), ("SHAPE_WF", 1), ("NOMINAL", 4), ("PLANT", 9), ("RATES", 3), ("DIST", 10),
+    ("Z_TILT", 1), ("ERR_RATE_D", 1), ("SHAPING", 1), ("SHAPE_WF", 1), ("NOMINAL", 4),
+    ("PLANT", 9), ("RATES", 3), ("DIST", 10),
     ("COMP", 6 * N_COMP), ("MIX", 1), ("SMOOTH_TILT", 1), ("LEASH", 1),
+    ("REF_MORE", 7), ("REF_KINDS", 3), ("LIM_XY", 5), ("LIM_Z", 5), ("ARMED", 1),
 )  # fmt: skip
 REF, GAINS, NOMINAL, PLANT, RATES, DIST, COMP = (
     PARAM_COLUMNS[n] for n in ("REF", "GAINS", "NOMINAL", "PLANT", "RATES", "DIST", "COMP")
@@ -84,11 +94,11 @@ REF, GAINS, NOMINAL, PLANT, RATES, DIST, COMP = (
 TILT_MAX, THR_MIN, THR_MAX, Z_FF, Z_TILT = (
     PARAM_COLUMNS[n] for n in ("TILT_MAX", "THR_MIN", "THR_MAX", "Z_FF", "Z_TILT")
 )
-ERR_RATE_D, SHAPING, ACC_MAX, SHAPE_K, SHAPE_WF = (
-    PARAM_COLUMNS[n] for n in ("ERR_RATE_D", "SHAPING", "ACC_MAX", "SHAPE_K", "SHAPE_WF")
-)
-VEL_XY, VEL_UP, VEL_DN = (PARAM_COLUMNS[n] for n in ("VEL_XY", "VEL_UP", "VEL_DN"))
+ERR_RATE_D, SHAPING, SHAPE_WF = (PARAM_COLUMNS[n] for n in ("ERR_RATE_D", "SHAPING", "SHAPE_WF"))
 MIX, SMOOTH_TILT, LEASH = (PARAM_COLUMNS[n] for n in ("MIX", "SMOOTH_TILT", "LEASH"))
+REF_MORE, REF_KINDS, LIM_XY, LIM_Z, ARMED = (
+    PARAM_COLUMNS[n] for n in ("REF_MORE", "REF_KINDS", "LIM_XY", "LIM_Z", "ARMED")
+)
 N_FLAGS = 5  # BatchSimulation.record's flags per vehicle
 TOLERANCES = (POSITION_TOLERANCE, SPEED_TOLERANCE, YAW_TOLERANCE)  # m, m/s, rad
 
@@ -111,7 +121,6 @@ def pack(case: Case, nominal: Airframe) -> tuple[np.ndarray, np.ndarray, Disturb
         raise ValueError("the batch stepper flies a full pack only (SIM_BATT_THRUST 0)")
     plant = plant_airframe(p, nominal)
     dist = Disturbance(disturbance_config(p), plant)
-    cfg = dist.config
     s = np.zeros(N_STATE)
     s[X : X + 12] = case.state
     r = case.reference
@@ -136,8 +145,19 @@ def pack(case: Case, nominal: Airframe) -> tuple[np.ndarray, np.ndarray, Disturb
         s[OBS + 3 * j] = x0[6 + j]
     a_x, a_y = hover_acceleration(x0)
     s[U_THEN : U_THEN + 3] = position_inputs(x0, a_x, a_y, nominal.hover_thrust, nominal.mass)
+    q = param_row(p, nominal, plant, dist)
+    lim = Limits.from_params(p)
+    put_reference(q, r, ShaperLimits(lim.vel_xy, lim.vel_xy, lim.acc_max),
+                  ShaperLimits(lim.vel_up, lim.vel_dn, lim.acc_max))  # fmt: skip
+    q[ARMED] = 1.0
+    return s, q, dist
+
+
+def param_row(p: ParameterSet, nominal: Airframe, plant: Airframe, dist: Disturbance) -> np.ndarray:
+    """The parameter row of a vehicle flying ``p`` on the ``plant`` airframe (the nominal one
+    scaled) under ``dist``, without its reference (``put_reference``) and armed state."""
+    cfg = dist.config
     q = np.zeros(N_PARAM)
-    q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
     q[GAINS : GAINS + 12] = [p[n] for n in GAIN_NAMES]
     lim = Limits.from_params(p)
     shape = ShaperLimits(acc_max=lim.acc_max)
@@ -147,9 +167,7 @@ def pack(case: Case, nominal: Airframe) -> tuple[np.ndarray, np.ndarray, Disturb
         lim.tilt_compensation,
         lim.error_rate_d,
     )
-    q[SHAPING], q[ACC_MAX] = lim.shaping, shape.acc_max
-    q[VEL_XY], q[VEL_UP], q[VEL_DN] = lim.vel_xy, lim.vel_up, lim.vel_dn
-    q[SHAPE_K], q[SHAPE_WF] = shape.k, shape.w_f
+    q[SHAPING], q[SHAPE_WF] = lim.shaping, shape.w_f  # SHAPE_WF: the cascade's own (_follow)
     q[NOMINAL : NOMINAL + 4] = (nominal.mass, nominal.k_f, nominal.k_tau, nominal.omega_max)
     q[PLANT : PLANT + 9] = (  # sitl.fast.airframe_vector's order, then omega_max
         plant.mass,
@@ -192,7 +210,19 @@ def pack(case: Case, nominal: Airframe) -> tuple[np.ndarray, np.ndarray, Disturb
     q[MIX] = lim.attitude_first
     q[SMOOTH_TILT] = lim.smooth_tilt
     q[LEASH] = lim.leash
-    return s, q, dist
+    return q
+
+
+def put_reference(q: np.ndarray, r: Reference, lxy: ShaperLimits, lz: ShaperLimits) -> None:
+    """Write the reference ``r`` into parameter row ``q``: its targets and kinds, and the
+    shaper limits it flies under (its own, else ``lxy`` and ``lz``: Cascade.limits_for)."""
+    lxy, lz = r.limits_xy or lxy, r.limits_z or lz
+    q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
+    # REF_MORE, REF_KINDS, LIM_XY and LIM_Z lie end to end: one assignment
+    q[REF_MORE:ARMED] = (r.phi, r.theta, r.vx, r.vy, r.vz, r.thrust, r.psi_rate,
+                         r.xy, r.z_mode, r.yaw,
+                         lxy.vel_up, lxy.vel_dn, lxy.acc_max, lxy.k, lxy.w_f,
+                         lz.vel_up, lz.vel_dn, lz.acc_max, lz.k, lz.w_f)  # fmt: skip
 
 
 class BatchSimulation:
@@ -390,16 +420,25 @@ def _clip(v, lo, hi):
 
 
 @numba.njit(cache=True)
-def _shaper_update(s, j, target, dt, vel_up, vel_dn, acc_max, k, w_f):
-    """shaping.AxisShaper.update on shaper j of state row s."""
+def _shaper_update(s, j, target, dt, p, lim, v_ff):
+    """shaping.AxisShaper.update on shaper j of state row s, under the limits at p[lim:]
+    (vel_up, vel_dn, acc_max, k, w_f), toward ``target`` moving at ``v_ff``."""
     b = SHAPER + 5 * j
     d = target - s[b + 3]
+    acc_max, k = p[lim + 2], p[lim + 3]
     linear = acc_max / (k * k)
     if abs(d) <= linear:
         v_t = k * d
     else:
         v_t = math.copysign(math.sqrt(2.0 * acc_max * (abs(d) - 0.5 * linear)), d)
-    v_t = min(max(v_t, -vel_dn), vel_up)
+    _shaper_advance(s, b, v_ff + v_t, dt, p, lim)
+
+
+@numba.njit(cache=True)
+def _shaper_advance(s, b, v_t, dt, p, lim):
+    """shaping.AxisShaper._advance of the shaper at s[b:] (update_velocity's whole work)."""
+    acc_max, w_f = p[lim + 2], p[lim + 4]
+    v_t = min(max(v_t, -p[lim + 1]), p[lim])
     a_s = min(max((v_t - s[b + 4]) / dt, -acc_max), acc_max)
     s[b + 4] += a_s * dt
     s[b + 3] += s[b + 4] * dt
@@ -407,6 +446,15 @@ def _shaper_update(s, j, target, dt, vel_up, vel_dn, acc_max, k, w_f):
     s[b + 2] = a
     s[b + 1] += a * dt
     s[b + 0] += s[b + 1] * dt
+
+
+@numba.njit(cache=True)
+def _shaper_reset(s, j, r, v, a, w):
+    """shaping.AxisShaper.reset of shaper j, with the filter frequency ``w``."""
+    b = SHAPER + 5 * j
+    s[b], s[b + 1], s[b + 2] = r, v, a
+    s[b + 3] = r + (a + 2.0 * w * v) / (w * w)
+    s[b + 4] = v + 2.0 * a / w
 
 
 @numba.njit(cache=True)
@@ -423,17 +471,26 @@ def _observe(s, p, j, v, u):
 
 @numba.njit(cache=True)
 def _position(s, p, t):
-    """cascade.Cascade.update_position, horizontal loop engaged."""
+    """cascade.Cascade.update_position."""
     x = s[X : X + 12]
     dt = t - s[T_POS] if s[HAS_T_POS] else 0.0
     cpsi, spsi = math.cos(x[5]), math.sin(x[5])
     a_x = G * (x[4] * cpsi + x[3] * spsi)  # position.hover_acceleration
     a_y = G * (x[4] * spsi - x[3] * cpsi)
+    xy_kind, z_kind = p[REF_KINDS], p[REF_KINDS + 1]  # cascade.XY, cascade.Z
+    rm = REF_MORE
     if p[SHAPING]:  # shaping
-        if dt > 0.0:
-            for j in (2, 0, 1):  # z first, as the reference does
-                up, dn = (p[VEL_UP], p[VEL_DN]) if j == 2 else (p[VEL_XY], p[VEL_XY])
-                _shaper_update(s, j, p[REF + j], dt, up, dn, p[ACC_MAX], p[SHAPE_K], p[SHAPE_WF])
+        if dt > 0.0:  # z first, as the reference does
+            if z_kind == 0:
+                _shaper_update(s, 2, p[REF + 2], dt, p, LIM_Z, p[rm + 4])
+            elif z_kind == 1:
+                _shaper_advance(s, SHAPER + 10, p[rm + 4], dt, p, LIM_Z)
+            if xy_kind == 0:
+                _shaper_update(s, 0, p[REF], dt, p, LIM_XY, p[rm + 2])
+                _shaper_update(s, 1, p[REF + 1], dt, p, LIM_XY, p[rm + 3])
+            elif xy_kind == 1:
+                _shaper_advance(s, SHAPER, p[rm + 2], dt, p, LIM_XY)
+                _shaper_advance(s, SHAPER + 5, p[rm + 3], dt, p, LIM_XY)
     else:
         for j in range(3):
             b = SHAPER + 5 * j
@@ -443,14 +500,14 @@ def _position(s, p, t):
     g = p[GAINS : GAINS + 12]
     bx, by, bz = SHAPER, SHAPER + 5, SHAPER + 10
     leash = p[LEASH]
-    if leash > 0.0:  # Cascade.update_position's leash (position.leash_scale, AxisShaper.shift)
+    if xy_kind != 2 and leash > 0.0:  # the leash (position.leash_scale, AxisShaper.shift)
         e_x, e_y = x[0] - s[bx], x[1] - s[by]
         de_x, de_y = x[6] - s[bx + 1], x[7] - s[by + 1]
         a_l, b_l = g[0] * e_x + g[1] * de_x, g[2] * e_y + g[3] * de_y
         n = math.sqrt(a_l * a_l + b_l * b_l)  # position.leash_scale
         if n > leash:
             f = 1.0 - leash / n
-            w_f = p[SHAPE_WF]
+            w_f = p[LIM_XY + 4]
             for b, e, de in ((bx, e_x, de_x), (by, e_y, de_y)):
                 s[b] += f * e
                 s[b + 1] += f * de
@@ -475,7 +532,52 @@ def _position(s, p, t):
             q_y, dq_y = _observe(s, p, 1, x[7], u_mean[1])
         if p[C + 2 * N_COMP]:
             q_z, _ = _observe(s, p, 2, x[8], u_mean[2])
-    # position.tilt_references (eq. 6)
+    if xy_kind != 2:
+        phi_r, theta_r, phid_r, thetad_r = _tilt_references(s, p, x, a_x, a_y, cpsi, spsi,
+                                                            q_x, q_y, dq_x, dq_y)  # fmt: skip
+    else:
+        # Released: the attitude step; the horizontal shapers follow the vehicle (_follow).
+        w = p[SHAPE_WF]
+        _shaper_reset(s, 0, x[0], x[6], a_x, w)
+        _shaper_reset(s, 1, x[1], x[7], a_y, w)
+        m = ATTITUDE_REF_MAX
+        phi_r, theta_r = min(max(p[rm], -m), m), min(max(p[rm + 1], -m), m)
+        phid_r = thetad_r = 0.0
+    if z_kind == 2:  # the pilot's collective; the vertical shaper follows the vehicle
+        _shaper_reset(s, 2, x[2], x[8], 0.0, p[SHAPE_WF])
+        u_z = p[rm + 5]
+        if p[Z_TILT]:
+            u_z /= max(math.cos(x[3]) * math.cos(x[4]), 0.5)
+    else:  # position.collective_thrust
+        u_z = -(g[4] * (x[2] - s[bz]) + g[5] * (x[8] - s[bz + 1])) - q_z
+        if p[Z_FF]:
+            u_z += p[NOMINAL + 0] * G
+        if p[Z_TILT]:
+            c = math.cos(x[3]) * math.cos(x[4])
+            u_z /= max(c, 0.5)
+    if p[REF_KINDS + 2] == 1:  # yaw RATE: the heading reference turns at psi_rate from where it is
+        if not s[HAS_PSI_R]:
+            s[PSI_R], s[HAS_PSI_R] = x[5], 1.0
+        s[PSI_R] = (s[PSI_R] + p[rm + 6] * dt + math.pi) % TWO_PI - math.pi  # attitude.wrap_pi
+        psi_r, psid_r = s[PSI_R], p[rm + 6]
+    else:
+        s[HAS_PSI_R] = 0.0
+        psi_r, psid_r = p[REF + 3], 0.0
+    # One by one: a tuple assigned to a slice is built as an array first.
+    s[TARGET], s[TARGET + 1], s[TARGET + 2] = phi_r, theta_r, psi_r
+    s[TARGET + 3], s[TARGET + 4], s[TARGET + 5] = phid_r, thetad_r, u_z
+    s[TARGET + 6] = psid_r
+    s[T_POS] = t
+    s[HAS_T_POS] = 1.0
+
+
+@numba.njit(cache=True, inline="always")
+def _tilt_references(s, p, x, a_x, a_y, cpsi, spsi, q_x, q_y, dq_x, dq_y):
+    """position.tilt_references (eq. 6) and position.limit_tilt: (phi_r, theta_r, phid_r,
+    thetad_r)."""
+    g = p[GAINS : GAINS + 12]
+    bx, by = SHAPER, SHAPER + 5
+    leash = p[LEASH]
     e_x, e_y = x[0] - s[bx], x[1] - s[by]
     de_x, de_y = x[6] - s[bx + 1], x[7] - s[by + 1]
     dde_x = a_x + G * q_x - s[bx + 2]
@@ -505,18 +607,7 @@ def _position(s, p, t):
             theta_r, thetad_r = math.copysign(m, theta_r), 0.0
         if phi_r > m or phi_r < -m:
             phi_r, phid_r = math.copysign(m, phi_r), 0.0
-    # position.collective_thrust
-    u_z = -(g[4] * (x[2] - s[bz]) + g[5] * (x[8] - s[bz + 1])) - q_z
-    if p[Z_FF]:
-        u_z += p[NOMINAL + 0] * G
-    if p[Z_TILT]:
-        c = math.cos(x[3]) * math.cos(x[4])
-        u_z /= max(c, 0.5)
-    # One by one: a tuple assigned to a slice is built as an array first.
-    s[TARGET], s[TARGET + 1], s[TARGET + 2] = phi_r, theta_r, p[REF + 3]
-    s[TARGET + 3], s[TARGET + 4], s[TARGET + 5] = phid_r, thetad_r, u_z
-    s[T_POS] = t
-    s[HAS_T_POS] = 1.0
+    return phi_r, theta_r, phid_r, thetad_r
 
 
 @numba.njit(cache=True, inline="always")
@@ -535,7 +626,7 @@ def _attitude(s, p, t):
     u_theta = -(g[8] * (x[4] - theta_r) + g[9] * (x[10] - thetad_r))
     e_psi = (x[5] - psi_r + math.pi) % TWO_PI - math.pi  # attitude.wrap_pi
     e_psi = min(max(e_psi, -YAW_ERROR_MAX), YAW_ERROR_MAX)  # attitude.YAW_ERROR_MAX
-    u_psi = -(g[10] * e_psi + g[11] * x[11])
+    u_psi = -(g[10] * e_psi + g[11] * (x[11] - s[TARGET + 6]))  # psid_r: yaw RATE's turn
     comp = p[COMP] or p[COMP + 2 * N_COMP] or p[COMP + 3 * N_COMP]
     if p[COMP + 3 * N_COMP]:
         q_phi, _ = _observe(s, p, 3, x[9], s[APPLIED + 1])
@@ -545,6 +636,8 @@ def _attitude(s, p, t):
     # mixer.mix on the nominal airframe
     w1, w2, w3, w4 = _mix(u_z, u_phi, u_theta, u_psi, p[NOMINAL + 1], p[NOMINAL + 2],
                           p[NOMINAL + 3], p[THR_MIN], p[THR_MAX], p[MIX] != 0.0)  # fmt: skip
+    s[U], s[U + 1], s[U + 2], s[U + 3] = u_z, u_phi, u_theta, u_psi
+    s[COMMAND], s[COMMAND + 1], s[COMMAND + 2], s[COMMAND + 3] = w1, w2, w3, w4
     k_f, k_tau = p[NOMINAL + 1], p[NOMINAL + 2]
     if comp:  # what the mixer delivered, as sitl.dynamics.rotor_inputs computes it
         s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
@@ -552,7 +645,7 @@ def _attitude(s, p, t):
         s[APPLIED + 1] = k_f * (s2 - s4)
         s[APPLIED + 2] = k_f * (s1 - s3)
         s[APPLIED + 3] = k_tau * (s1 - s2 + s3 - s4)
-    wp = p[PLANT + 8]  # the plant clips to its own omega_max (plant.Plant.step)
+    wp = p[PLANT + 8]  # the plant clips to its speed limit (plant.Plant.step)
     s[OMEGA + 0] = _clip(w1, 0.0, wp)
     s[OMEGA + 1] = _clip(w2, 0.0, wp)
     s[OMEGA + 2] = _clip(w3, 0.0, wp)
@@ -590,15 +683,22 @@ def _tick(s, p, d, q, x0, xs):
     dt = p[RATES + 2]
     k = int(s[TICK])
     t = k * dt
-    if k % int(p[RATES + 0]) == 0:
-        _position(s, p, t)
-    if k % int(p[RATES + 1]) == 0:
-        _attitude(s, p, t)
+    if p[ARMED]:
+        if k % int(p[RATES + 0]) == 0:
+            _position(s, p, t)
+        if k % int(p[RATES + 1]) == 0:
+            _attitude(s, p, t)
+    else:  # Simulation.step: a disarmed vehicle's rotors are stopped
+        for j in range(4):
+            s[COMMAND + j] = 0.0
+            s[OMEGA + j] = 0.0
     _disturbance(p, d, t, q)
     # plant.Plant.step: RK4 (sitl.fast's, in place: no tuple round trip) and the ground.
     x0[:] = s[X : X + 12]
     _rk4(x0, s[OMEGA : OMEGA + 4], q, p[PLANT : PLANT + 8], dt, xs, s[X : X + 12])
     if s[X + 2] < 0.0 or (s[X + 2] == 0.0 and s[X + 8] < 0.0):
+        if s[X + 8] < -0.05:
+            s[IMPACT] = -s[X + 8]  # plant.Plant.last_impact_speed
         psi = s[X + 5]
         s[X + 2 : X + 12] = 0.0
         s[X + 5] = psi

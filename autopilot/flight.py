@@ -486,6 +486,21 @@ class FlightController:
         if self.sim.tick % MODE_PERIOD_TICKS == 0:
             self._update_modes(MODE_PERIOD_TICKS * self.sim.plant.dt)
 
+    def advance(self, n: int) -> None:
+        """``n`` physics ticks, as ``n`` calls of ``step``: between mode updates the
+        reference is held, so the compiled backend flies each stretch in one chunk."""
+        sim = self.sim
+        while n > 0:
+            m = min(n, MODE_PERIOD_TICKS - sim.tick % MODE_PERIOD_TICKS)
+            sim.advance(m)
+            n -= m
+            if sim.tick % MODE_PERIOD_TICKS == 0:
+                self._update_modes(MODE_PERIOD_TICKS * sim.plant.dt)
+
+    def ticks_to_mode_update(self) -> int:
+        """Ticks until (and including) the next one that ends with the mode logic."""
+        return MODE_PERIOD_TICKS - self.sim.tick % MODE_PERIOD_TICKS
+
     def check_faults(self) -> str | None:
         """Numerical divergence of the plant or the controllers, as a reason, or None."""
         x = self.state

@@ -19,10 +19,12 @@ from quad_sitl.autopilot.gains import Gains, Limits
 from quad_sitl.autopilot.params import DISTURBANCE_KINDS, ParameterSet
 from quad_sitl.sitl.airframe import Airframe
 from quad_sitl.sitl.battery import Battery, PackSpec
+from quad_sitl.sitl.compiled import SIM_BACKENDS, require_numba
 from quad_sitl.sitl.disturbance import Disturbance, DisturbanceConfig
 from quad_sitl.sitl.plant import Plant
 
 MODEL_NAMES = ("nonlinear", "linear")
+BACKENDS = SIM_BACKENDS
 REF_NAMES = ("x", "y", "z", "x_s", "y_s", "z_s", "phi_r", "theta_r", "psi_r")
 STOPPED = (0.0, 0.0, 0.0, 0.0)
 BATTERY_TICKS = 20  # the pack is stepped every 20 physics ticks (50 Hz at 1 kHz)
@@ -86,6 +88,8 @@ class Simulation:
         armed: bool = True,
         backend: str = "python",
     ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         self.params = params if params is not None else ParameterSet()
         self.nominal = airframe if airframe is not None else Airframe()
         self.armed = armed
@@ -93,6 +97,13 @@ class Simulation:
         self.tick = 0
         p = self.params
         self.rate_hz = p["SIM_RATE_HZ"]  # Hz, fixed for this simulation's life
+        self.rates_at_boot = (p["SIM_RATE_HZ"], p["POS_RATE_HZ"], p["ATT_RATE_HZ"])
+        self._chunk = None
+        if backend == "compiled":
+            require_numba("--backend compiled")
+            from quad_sitl.autopilot.chunk import Chunk  # imports numba: about a second
+
+            self._chunk = Chunk()
         self._n_pos = self.rate_hz // p["POS_RATE_HZ"]
         self._n_att = self.rate_hz // p["ATT_RATE_HZ"]
         self.plant = self._new_plant(state)
@@ -123,11 +134,16 @@ class Simulation:
         self.plant = self._new_plant(state)
         self._omega = STOPPED
 
+    @property
+    def plant_backend(self) -> str:
+        """The plant's backend: the compiled chunk's ticks between chunks are numba's."""
+        return "numba" if self.backend == "compiled" else self.backend
+
     def _new_plant(self, state: Sequence[float] | None) -> Plant:
         p = self.params
         return Plant(
             plant_airframe(p, self.nominal), MODEL_NAMES[p["SIM_MODEL"]], self.rate_hz, state,
-            self.backend,
+            self.plant_backend,
         )  # fmt: skip
 
     def _configure(self) -> None:
@@ -137,7 +153,7 @@ class Simulation:
         airframe = plant_airframe(p, self.nominal)
         model = MODEL_NAMES[p["SIM_MODEL"]]
         if airframe != self.plant.airframe or model != self.plant.model:
-            self.plant = Plant(airframe, model, self.rate_hz, self.plant.state, self.backend)
+            self.plant = Plant(airframe, model, self.rate_hz, self.plant.state, self.plant_backend)
         self.cascade.gains = Gains.from_params(p)
         self.cascade.limits = Limits.from_params(p)
         spec = pack_spec(p)
@@ -174,6 +190,26 @@ class Simulation:
             self._step_battery(BATTERY_TICKS * self.plant.dt)
         return x
 
+    def advance(self, n: int) -> None:
+        """``n`` physics ticks, as ``n`` calls of ``step``: with the compiled backend in one
+        chunk where it can (``autopilot/chunk.py``), up to the next battery step. The
+        reference and the parameters are held over them: the caller changes them between
+        calls."""
+        chunk = self._chunk
+        while n > 0:
+            m = min(n, BATTERY_TICKS - self.tick % BATTERY_TICKS)
+            if chunk is not None and self.params.version != self._version:
+                self._configure()  # as step() would first: what is eligible may change
+            # One tick alone is cheaper in Python than copied into a chunk and back (measured)
+            if chunk is None or m == 1 or not chunk.eligible(self):
+                self.step()
+                n -= 1
+                continue
+            chunk.fly(self, m)
+            n -= m
+            if self.tick % BATTERY_TICKS == 0:
+                self._step_battery(BATTERY_TICKS * self.plant.dt)
+
     def _step_battery(self, dt: float) -> None:
         plant = self.plant
         self.battery.step(plant.omega, plant.airframe.k_tau, dt)
@@ -189,7 +225,8 @@ class Simulation:
         ref = self.reference
         shapers = self.cascade.shapers
         wall0 = time.perf_counter()
-        for i in range(n + 1):
+        i = 0
+        while True:
             if i % record_every == 0:
                 tg = self.cascade.target
                 ts.append(self.t)
@@ -208,8 +245,16 @@ class Simulation:
                     )
                 )
                 ws.append(self._omega)
-            if i < n:
+            if i >= n:
+                break
+            # to the next record: in one chunk with the compiled backend (the reference and
+            # the parameters are held over it)
+            m = 1 if self._chunk is None else min(record_every - i % record_every, n - i)
+            if m == 1:
                 self.step()
+            else:
+                self.advance(m)
+            i += m
         return Trajectory(
             np.array(ts),
             np.array(xs),

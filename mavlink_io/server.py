@@ -114,7 +114,7 @@ class Server:
         stats = self.stats
         stats.reset(fc.t)
         next_report = wall0 + 1.0
-        last_start = None
+        last_start, last_done = None, 1
         last_t = fc.t
         while self.running and (n_end is None or fc.tick - tick0 < n_end):
             if fc.boots != boots:  # rebooted: the clock restarts at 0, maybe with a new step
@@ -134,29 +134,44 @@ class Server:
                     continue
             self.poll(0)
             busy0 = time.monotonic()
-            for _ in range(MAX_CATCH_UP_TICKS):
+            ran = 0
+            while ran < MAX_CATCH_UP_TICKS:
                 if fc.boots != boots:  # a reboot during the poll: re-base first
                     break
                 k = fc.tick - tick0
                 if n_end is not None and k >= n_end:
                     break
                 start = time.monotonic()
+                # How many ticks may run now: those due (paced), short of the end, of the
+                # next scripted input and of the catch-up bound. Only the compiled backend
+                # runs more than one at a time (MavlinkVehicle.advance).
+                limit = MAX_CATCH_UP_TICKS - ran
                 if paced:
                     deadline = wall0 + k * period
                     if start < deadline:
                         break
-                    late = start - deadline
-                    stats.late.append(late)
-                    if late > period:
-                        stats.overruns += 1
-                if last_start is not None:
-                    stats.periods.append(start - last_start)
-                last_start = start
+                    limit = min(limit, int((start - wall0) / period) - k + 1)
+                if n_end is not None:
+                    limit = min(limit, n_end - k)
                 actions = self.scheduled.pop(fc.tick, None)
                 if actions:
                     for action in actions:
                         action(vehicle)
-                vehicle.tick()
+                if self.scheduled:
+                    later = [t for t in self.scheduled if t > fc.tick]
+                    if later:
+                        limit = min(limit, min(later) - fc.tick)
+                done = vehicle.advance(max(limit, 1))
+                ran += done
+                if paced:
+                    for j in range(done):  # each tick against its own deadline
+                        late = start - (deadline + j * period)
+                        stats.late.append(late)
+                        if late > period:
+                            stats.overruns += 1
+                if last_start is not None:  # the last run's ticks shared its interval
+                    stats.periods.extend([(start - last_start) / last_done] * last_done)
+                last_start, last_done = start, done
                 last_t = fc.t
             now = time.monotonic()
             stats.busy_s += now - busy0

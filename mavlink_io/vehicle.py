@@ -186,8 +186,41 @@ class MavlinkVehicle:
     # --- the loop -------------------------------------------------------------------------
 
     def tick(self) -> None:
+        """One physics tick, and what is due after it."""
+        self.fc.step()
+        self._after_ticks()
+
+    def advance(self, limit: int) -> int:
+        """Up to ``limit`` physics ticks, as many calls of ``tick`` would fly them, stopping
+        where anything is due after a tick (the mode logic, the telemetry, the link checks);
+        returns how many. Only the compiled backend flies more than one at a time."""
         fc = self.fc
-        fc.step()
+        if fc.sim.backend != "compiled":
+            self.tick()
+            return 1
+        k = fc.tick
+        n = 1 if limit <= 1 or fc.events else min(
+            limit, fc.ticks_to_mode_update(), GCS_CHECK_TICKS - k % GCS_CHECK_TICKS,
+            self._ticks_until(self._next_due))  # fmt: skip
+        fc.advance(n)
+        self._after_ticks()
+        return n
+
+    def _ticks_until(self, t_due: float) -> int:
+        """The fewest ticks (at least 1) after which ``fc.t >= t_due``, as ``tick`` tests it."""
+        if t_due == math.inf:
+            return GCS_CHECK_TICKS
+        fc = self.fc
+        k, dt = fc.tick, fc.dt
+        m = max(1, min(GCS_CHECK_TICKS, math.ceil(t_due / dt - k)))
+        while m > 1 and (k + m - 1) * dt >= t_due:
+            m -= 1
+        while (k + m) * dt < t_due:
+            m += 1
+        return m
+
+    def _after_ticks(self) -> None:
+        fc = self.fc
         if fc.tick % GCS_CHECK_TICKS == 0:
             self._check_gcs()
             wall = self.wall_clock()

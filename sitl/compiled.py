@@ -13,6 +13,13 @@ from __future__ import annotations
 from quad_sitl.sitl.errors import InputError
 
 INSTALL_HINT = "pip install 'quad-sitl[fast]'"
+# The simulation's backends (autopilot.simulation.Simulation): the plant's two, and the
+# cascade and plant compiled together (autopilot/chunk.py)
+SIM_BACKENDS = ("python", "numba", "compiled")
+BACKEND_HELP = (
+    "python: the readable reference; numba: its plant step compiled; compiled: cascade and "
+    "plant compiled, several ticks a call, the same trajectory as numba's (default: python)"
+)
 
 
 def numba_available() -> bool:

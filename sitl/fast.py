@@ -100,21 +100,41 @@ def _make_rk4(accel, trig):
 RK4 = {"nonlinear": _make_rk4(_NONLINEAR, True), "linear": _make_rk4(_linear_trig, False)}
 
 
-def _make_step(rk4):
-    @numba.njit(cache=True)
-    def step(x, w, q, p, dt):
-        x0 = np.empty(12)
-        for i in range(12):
-            x0[i] = x[i]
-        o = np.empty(12)
-        rk4(x0, w, q, p, dt, np.empty(12), o)
-        # A tuple crosses into Python in 0.5 µs; an array and back costs about 4 µs.
-        return (o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10], o[11])
-
-    return step
+_RK4_NONLINEAR, _RK4_LINEAR = RK4["nonlinear"], RK4["linear"]
 
 
-_STEP = {name: _make_step(rk4) for name, rk4 in RK4.items()}
+# One function per model, each at the top level: closures made by one factory share a name,
+# and numba's on-disk cache keeps one of them, so the other was compiled again in every
+# process (6 s a start, measured).
+@numba.njit(cache=True)
+def _step_nonlinear(x, w, q, p, dt):
+    o = np.empty(12)
+    _RK4_NONLINEAR(_array12(x), w, q, p, dt, np.empty(12), o)
+    return _tuple12(o)
+
+
+@numba.njit(cache=True)
+def _step_linear(x, w, q, p, dt):
+    o = np.empty(12)
+    _RK4_LINEAR(_array12(x), w, q, p, dt, np.empty(12), o)
+    return _tuple12(o)
+
+
+@numba.njit(cache=True, inline="always")
+def _array12(x):
+    x0 = np.empty(12)
+    for i in range(12):
+        x0[i] = x[i]
+    return x0
+
+
+@numba.njit(cache=True, inline="always")
+def _tuple12(o):
+    # A tuple crosses into Python in 0.5 µs; an array and back costs about 4 µs.
+    return (o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10], o[11])
+
+
+_STEP = {"nonlinear": _step_nonlinear, "linear": _step_linear}
 # Built from eq. (1) in sitl/dynamics.py, which compiles in sitl/airframe.py's gravity G.
 SOURCES = (dynamics.__file__, airframe_module.__file__, __file__)
 drop_stale([*RK4.values(), *_STEP.values()], SOURCES)

@@ -40,9 +40,11 @@ class Harness:
         wall_clock=None,
         signing=None,
         state_dir=None,
+        backend="python",
     ):
-        """``wall_clock`` defaults to simulated time: the harness runs at 1x by its own clock."""
-        self.fc = FlightController(ParameterSet(params or {}))
+        """``wall_clock`` defaults to simulated time: the harness runs at 1x by its own clock.
+        With ``backend="compiled"`` ``run`` flies as the server does, several ticks a call."""
+        self.fc = FlightController(ParameterSet(params or {}), backend=backend)
         store = ParamStore(store_path) if store_path else None
         clock = wall_clock or (lambda: self.fc.t)
         files = MissionFiles(state_dir, system_id) if state_dir is not None else None
@@ -86,8 +88,8 @@ class Harness:
 
     def run(self, seconds: float) -> list:
         n = round(seconds / self.fc.sim.plant.dt)
-        for _ in range(n):
-            self.vehicle.tick()
+        while n > 0:
+            n -= self.vehicle.advance(n)
         return self.received()
 
     def command(self, cmd: int, *params: float, confirmation: int = 0, target=(1, 1)):

@@ -21,7 +21,13 @@ from quad_sitl.autopilot.params import (
     parse_assignments,
     read_param_file,
 )
-from quad_sitl.sitl.compiled import INSTALL_HINT, numba_available, require_numba
+from quad_sitl.sitl.compiled import (
+    BACKEND_HELP,
+    INSTALL_HINT,
+    SIM_BACKENDS,
+    numba_available,
+    require_numba,
+)
 from quad_sitl.sitl.errors import InputError
 from quad_sitl.tools.child import ChildDiedError, FlightError
 
@@ -292,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="turn the robust compensator on in every loop (COMP_XY, COMP_Z, COMP_ATT = 1)",
     )
-    p.add_argument("--backend", choices=["python", "numba"], default="python")
+    p.add_argument("--backend", choices=SIM_BACKENDS, default="python", help=BACKEND_HELP)
     _add_common(p)
     p.set_defaults(func=cmd_step)
 
@@ -348,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="run the paper's study: Figs. 3-6 and Table II")
     p.add_argument("--out", default="reproduce_out", metavar="DIR")
-    p.add_argument("--backend", choices=["python", "numba"], default="python")
+    p.add_argument("--backend", choices=SIM_BACKENDS, default="python", help=BACKEND_HELP)
     _add_common(p)
     p.set_defaults(func=cmd_reproduce, disturbance=None)
 

@@ -23,6 +23,7 @@ from quad_sitl.mavlink_io.server import Server
 from quad_sitl.mavlink_io.signing import Signing, read_key_file
 from quad_sitl.mavlink_io.tlog import TlogWriter
 from quad_sitl.mavlink_io.vehicle import STATUSTEXT_MAX, MavlinkVehicle
+from quad_sitl.sitl.compiled import BACKEND_HELP, SIM_BACKENDS
 from quad_sitl.sitl.errors import InputError
 
 GCS_PORT = 14550
@@ -137,7 +138,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also start 'quad-sitl view' (the live view in the browser) and send to it",
     )
-    p.add_argument("--backend", choices=["python", "numba"], default="python")
+    p.add_argument("--backend", choices=SIM_BACKENDS, default="python", help=BACKEND_HELP)
 
 
 def build(args: argparse.Namespace):

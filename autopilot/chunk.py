@@ -1,0 +1,219 @@
+"""The compiled chunk: a vehicle's cascade and plant for several physics ticks in one call.
+
+``Simulation(backend="compiled")`` flies the ticks between two mode updates (at most
+``MODE_PERIOD_TICKS``) through the batch stepper's compiled tick (``autopilot/batch.py``:
+eq. 6, eq. 7, the mixer, the compensator, RK4 and the ground), with every reference kind of
+``cascade.Reference``. Between chunks the Python objects hold the truth: the state is copied
+into one row before the call and back after it, so that the modes, the telemetry and a
+switch back to the readable path see the shapers, targets and observers exactly as the
+Python cascade would have left them.
+
+A chunk is flown only where it is the same arithmetic as the Python path on the compiled
+plant step (``backend="numba"``); elsewhere the tick is the Python one (``eligible``). The
+exceptions, each rare and each a tick or a few: the linear model (SIM_MODEL 1, flown in
+Python), loop rates changed since boot (they take effect at reboot), and the first tick of
+a compensator just reset, whose observers start from that tick's state.
+``tests/test_chunk.py`` holds the two paths together, through the MAVLink vehicle, per mode.
+
+Contract: ``Chunk.fly(sim, n)`` advances ``sim`` by ``n`` ticks with its reference and
+parameters held, as ``n`` calls of ``sim.step()`` would, less the battery, which the caller
+steps at its own period (a chunk never crosses it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from quad_sitl.autopilot import batch
+from quad_sitl.autopilot.batch import (
+    APPLIED,
+    ARMED,
+    COMMAND,
+    HAS_PSI_R,
+    HAS_T_POS,
+    IMPACT,
+    N_STATE,
+    OBS,
+    OMEGA,
+    PLANT,
+    PSI_R,
+    SHAPER,
+    T_POS,
+    TARGET,
+    TICK,
+    U_THEN,
+    U,
+    X,
+    param_row,
+    put_reference,
+)
+from quad_sitl.autopilot.cascade import AttitudeTarget
+from quad_sitl.autopilot.compensator import CHANNELS
+from quad_sitl.sitl.dynamics import rotor_inputs
+from quad_sitl.sitl.jit_cache import drop_stale
+
+
+@numba.njit(cache=True, nogil=True)
+def _fly(s, p, d, n):
+    """``n`` ticks of ``batch._tick`` on the state row ``s``."""
+    q, x0, xs = np.zeros(6), np.empty(12), np.empty(12)
+    for _ in range(n):
+        batch._tick(s, p, d, q, x0, xs)
+
+
+drop_stale([_fly], (*batch.SOURCES, __file__))
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) the chunk kernel; returns the seconds it took."""
+    import time
+
+    t0 = time.perf_counter()
+    s, p = np.zeros(N_STATE), np.zeros(batch.N_PARAM)
+    p[batch.RATES : batch.RATES + 3] = (1.0, 1.0, 1e-3)
+    _fly(s, p, np.zeros((1, 6)), 0)
+    return time.perf_counter() - t0
+
+
+class Chunk:
+    """The row of one vehicle, reused from chunk to chunk; the parameter row is rebuilt when
+    the parameters, the pack's speed limit or the disturbance change."""
+
+    def __init__(self) -> None:
+        self.s = np.zeros(N_STATE)
+        self._p: np.ndarray | None = None
+        self._key: tuple | None = None
+        self._table: np.ndarray = np.zeros((1, 6))
+        self._table_of: object | None = None
+        self._eligible_key: tuple | None = None
+        self._eligible = False
+        self.chunks = 0  # chunks flown, and the ticks in them (for the bench and the tests)
+        self.ticks = 0
+
+    def eligible(self, sim) -> bool:
+        """Whether the next ticks of ``sim`` can be flown here as the Python path would."""
+        c = sim.cascade
+        key = (sim.params.version, c._observers_fresh, c._observer_config)
+        if key != self._eligible_key:
+            self._eligible_key = key
+            self._eligible = self._check(sim)
+        return self._eligible
+
+    @staticmethod
+    def _check(sim) -> bool:
+        p = sim.params
+        if p["SIM_MODEL"] != 0:
+            return False
+        if (p["SIM_RATE_HZ"], p["POS_RATE_HZ"], p["ATT_RATE_HZ"]) != sim.rates_at_boot:
+            return False
+        c = sim.cascade
+        lim = c.limits
+        if lim.comp_xy or lim.comp_z or lim.comp_att:
+            config = (lim.comp_xy, lim.comp_z, lim.comp_att, c.pos_dt, c.att_dt)
+            if c._observers_fresh or config != c._observer_config:
+                return False  # the first tick of a reset compensator: Python starts it
+        return True
+
+    def fly(self, sim, n: int) -> None:
+        p = self._params(sim)
+        self._pack(sim)
+        table = self._cover(sim, (sim.tick + n) * sim.plant.dt)
+        _fly(self.s, p, table, n)
+        self._unpack(sim)
+        self.chunks += 1
+        self.ticks += n
+
+    # --- rows -------------------------------------------------------------------------------
+
+    def _params(self, sim) -> np.ndarray:
+        plant = sim.plant
+        key = (sim.params.version, plant.speed_limit, id(sim.disturbance), id(plant.airframe))
+        if key != self._key:
+            self._key = key
+            self._p = param_row(sim.params, sim.nominal, plant.airframe, sim.disturbance)
+            self._p[PLANT + 8] = plant.speed_limit  # Plant.step clips to it
+        q = self._p
+        c = sim.cascade
+        lxy, _, lz = c.shaper_limits
+        put_reference(q, sim.reference, lxy, lz)
+        q[ARMED] = 1.0 if sim.armed else 0.0
+        return q
+
+    def _cover(self, sim, t_end: float) -> np.ndarray:
+        """The random disturbance's samples up to simulated time ``t_end`` [s]."""
+        d = sim.disturbance
+        cfg = d.config
+        if cfg.kind != "random" or not any(d.peak):
+            return self._table
+        rows = math.floor(max(t_end - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
+        if self._table_of is not d or rows > self._table.shape[0]:
+            self._table_of = d
+            self._table = d.table(max(rows, 2 * self._table.shape[0]))
+        return self._table
+
+    def _pack(self, sim) -> None:
+        # One list in STATE_COLUMNS' order, written in one assignment: element by element,
+        # numpy's scalar writes cost three times the kernel's 20 ticks (measured).
+        c, plant = sim.cascade, sim.plant
+        w_max = plant.speed_limit
+        command = sim._omega
+        row = [*plant.state]
+        row += [0.0 if w < 0.0 else w_max if w > w_max else w for w in command]  # Plant.step
+        for sh in c.shapers:
+            row += (sh.r, sh.v, sh.a, sh._r_s, sh._v_s)
+        tg = c.target
+        row += (tg.phi_r, tg.theta_r, tg.psi_r, tg.phid_r, tg.thetad_r, tg.u_z, tg.psid_r)
+        row += (0.0, 0.0) if c._t_pos is None else (c._t_pos, 1.0)
+        row.append(sim.tick)
+        observers = c._observers
+        for name in CHANNELS:
+            o = observers.get(name)
+            row += (0.0, 0.0, 0.0) if o is None else (o.v, *o.x)
+        row += c._u_then
+        row += c._applied
+        row += (0.0, 0.0) if c._psi_r is None else (c._psi_r, 1.0)
+        row += command
+        row += c.u
+        row.append(plant.last_impact_speed)
+        self.s[:] = row
+
+    def _unpack(self, sim) -> None:
+        s, c, plant = self.s, sim.cascade, sim.plant
+        row = s.tolist()
+        state = tuple(row[X : X + 12])
+        plant.state = state
+        command = tuple(row[COMMAND : COMMAND + 4])
+        sim._omega = command
+        plant._command = command
+        plant._limit_used = plant.speed_limit
+        omega = tuple(row[OMEGA : OMEGA + 4])
+        if omega != plant.omega:
+            plant.omega = omega
+            plant._inputs = rotor_inputs(omega, plant.airframe)
+        plant.last_impact_speed = row[IMPACT]
+        for j, sh in enumerate(c.shapers):
+            b = SHAPER + 5 * j
+            sh.r, sh.v, sh.a, sh._r_s, sh._v_s = row[b : b + 5]
+        c.target = AttitudeTarget(*row[TARGET : TARGET + 7])
+        c._t_pos = row[T_POS] if row[HAS_T_POS] else None
+        c._psi_r = row[PSI_R] if row[HAS_PSI_R] else None
+        lim = c.limits
+        if lim.comp_xy or lim.comp_z or lim.comp_att:
+            q_hat = list(c.q_hat)
+            for j, name in enumerate(CHANNELS):
+                o = c._observers.get(name)
+                if o is not None:
+                    o.v, o.x = row[OBS + 3 * j], (row[OBS + 3 * j + 1], row[OBS + 3 * j + 2])
+                    q_hat[j] = o.f * o.f * o.x[0]  # what its last update returned
+            if not lim.comp_xy:
+                q_hat[0] = q_hat[1] = 0.0
+            if not lim.comp_z:
+                q_hat[2] = 0.0
+            c.q_hat = tuple(q_hat)
+            c._u_then = tuple(row[U_THEN : U_THEN + 3])
+            c._applied = tuple(row[APPLIED : APPLIED + 4])
+        c.u = tuple(row[U : U + 4])
+        c._last_state = state
+        sim.tick = int(row[TICK])

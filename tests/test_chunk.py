@@ -1,0 +1,144 @@
+"""The compiled vehicle (``--backend compiled``, autopilot/chunk.py) against the readable
+cascade on the compiled plant step (``--backend numba``), case by case: headless per
+reference kind, then through the MAVLink vehicle, every mode flown from a ground station's
+messages, where not only the trajectory but every message the vehicle sends must be the same.
+
+The compiled kernel takes about a minute to build on a cold cache (CI's first run); the tests
+of this file share one build through numba's on-disk cache.
+"""
+
+from dataclasses import astuple
+
+import numpy as np
+import pytest
+from quad_sitl.autopilot.cascade import XY, Yaw, Z
+from quad_sitl.autopilot.params import ParameterSet
+from quad_sitl.autopilot.simulation import Simulation
+
+from tests.mavlink_harness import Harness, M
+from tests.test_mission import upload, wp
+
+pytest.importorskip("numba")
+
+HOVER = (0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+# Each reference kind of cascade.Reference, with the parameters that change the kernel's path
+CASES = [
+    ({}, dict(x=1.0, y=1.0, z=11.0, psi=0.5)),
+    ({"COMP_XY": 1, "COMP_Z": 1, "COMP_ATT": 1, "DIST_KIND": 3}, dict(x=1.0, z=10.5)),
+    ({}, dict(xy=XY.VELOCITY, vx=2.0, vy=-1.0, z_mode=Z.VELOCITY, vz=0.5)),
+    ({"ATT_D_MODE": 1}, dict(xy=XY.ATTITUDE, phi=0.1, theta=-0.2, yaw=Yaw.RATE, psi_rate=0.5)),
+    ({"SIM_BATT_THRUST": 1, "MIX_PRIORITY": 1}, dict(z_mode=Z.THRUST, thrust=14.0, xy=XY.ATTITUDE)),
+    ({"DIST_KIND": 2, "DIST_MAG": 100.0, "POS_SHAPE": 0}, dict(x=0.3, z=10.2, psi=-0.4)),
+    ({"POS_LEASH": 0.5, "ATT_TILT_SMOOTH": 0}, dict(x=30.0, vx=0.5, yaw=Yaw.RATE, psi_rate=-1.0)),
+]
+
+
+def _fly(backend: str, params: dict, reference: dict, seconds: float = 3.0) -> np.ndarray:
+    sim = Simulation(ParameterSet(params), state=HOVER, backend=backend)
+    for name, value in reference.items():
+        setattr(sim.reference, name, value)
+    out = []
+    for _ in range(round(seconds * 1000) // 20):
+        if backend == "compiled":
+            sim.advance(20)
+        else:
+            for _ in range(20):
+                sim.step()
+        out.append(sim.state)
+    if backend == "compiled":
+        assert sim._chunk.ticks > 0.9 * round(seconds * 1000)  # flown in chunks, not in Python
+    return np.array(out)
+
+
+@pytest.mark.parametrize("params, reference", CASES)
+def test_the_compiled_simulation_flies_each_reference_kind_as_the_readable_one(params, reference):
+    want = _fly("numba", params, reference)
+    got = _fly("compiled", params, reference)
+    assert np.isfinite(want).all()
+    np.testing.assert_array_equal(got, want)
+
+
+# --- through the MAVLink vehicle -------------------------------------------------------------
+
+GUIDED, LOITER, ALT_HOLD, STABILIZE, POSHOLD, BRAKE, AUTO, RTL, LAND = 4, 5, 2, 0, 16, 17, 3, 6, 9
+IGNORED = ("SYSTEM_TIME", "TIMESYNC")  # wall clock fields
+VELOCITY_YAW_RATE = 0b0000_0101_1100_0111  # SET_POSITION_TARGET: velocity and yaw rate used
+
+
+def _controller_state(fc) -> tuple[float, ...]:
+    """The plant's state and what the cascade holds: its targets, virtual inputs, estimates
+    and shapers."""
+    c = fc.sim.cascade
+    shapers = [v for sh in c.shapers for v in (sh.r, sh.v, sh.a, sh._r_s, sh._v_s)]
+    return (*fc.state, *astuple(c.target), *c.u, *c.q_hat, *shapers, *fc.sim.plant.omega)
+
+
+def _session(backend: str):
+    """A ground station's flight through every mode; returns (states every 0.1 s, every
+    message the vehicle sent, as dictionaries)."""
+    h = Harness(backend=backend)
+    h.fc.params.set("ARMING_CHECK", 0)
+    states, msgs = [], []
+
+    def fly(seconds, sticks=None):
+        for _ in range(round(seconds / 0.1)):
+            if sticks is not None:  # the pilot's sticks, resent as a transmitter does
+                h.send(h.mav.rc_channels_override_encode(1, 1, *sticks, *[0] * 10))
+            msgs.extend(h.run(0.1))
+            states.append(_controller_state(h.fc))
+
+    def goto(n, e, d, yaw):  # SET_POSITION_TARGET_LOCAL_NED, position and yaw used
+        h.send(h.mav.set_position_target_local_ned_encode(
+            0, 1, 1, M.MAV_FRAME_LOCAL_NED, 2552, n, e, d, 0, 0, 0, 0, 0, 0, yaw, 0))  # fmt: skip
+
+    def mode(number):
+        assert h.command(176, 1, number)[0].result == M.MAV_RESULT_ACCEPTED
+
+    mode(GUIDED)
+    assert h.command(400, 1)[0].result == M.MAV_RESULT_ACCEPTED
+    assert h.command(22, 0, 0, 0, 0, 0, 0, 5.0)[0].result == M.MAV_RESULT_ACCEPTED
+    fly(5.0)
+    goto(3.0, -2.0, -6.0, 0.5)
+    fly(3.0)
+    h.send(h.mav.set_position_target_local_ned_encode(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, VELOCITY_YAW_RATE, 0, 0, 0, 1.5, -1.0, -0.3, 0, 0, 0,
+        0, 0.4))  # fmt: skip
+    fly(2.0)
+    q = (0.9988, 0.0, -0.0499, 0.0)  # 0.1 rad nose down
+    h.send(h.mav.set_attitude_target_encode(0, 1, 1, 0b0000_0111, q, 0, 0, 0, 0.5))
+    fly(1.0)
+    for name, value in (("COMP_XY", 1), ("DIST_KIND", 3), ("SIM_BATT_THRUST", 1), ("COMP_ATT", 1)):
+        h.send(h.mav.param_set_encode(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_INT32))
+    goto(0.0, 0.0, -5.0, 0.0)
+    fly(3.0)
+    mode(LOITER)
+    fly(2.0, sticks=(1500, 1300, 1500, 1600))  # pitch forward, yaw right
+    mode(ALT_HOLD)
+    fly(1.5, sticks=(1600, 1500, 1550, 1500))
+    mode(POSHOLD)
+    fly(1.5, sticks=(1400, 1500, 1500, 1500))
+    mode(STABILIZE)
+    fly(1.0, sticks=(1500, 1500, 1500, 1500))
+    mode(BRAKE)
+    fly(1.5)
+    upload(h, [wp(4.0, 3.0, 6.0), wp(0.0, 6.0, 5.0, hold=1.0)])
+    mode(AUTO)
+    fly(6.0)
+    mode(RTL)
+    fly(4.0)
+    mode(LAND)
+    fly(8.0)
+    return np.array(states), [m.to_dict() for m in msgs if m.get_type() not in IGNORED], h
+
+
+def test_the_compiled_vehicle_flies_every_mode_as_the_readable_one_message_for_message():
+    want_states, want_msgs, _ = _session("numba")
+    got_states, got_msgs, h = _session("compiled")
+    chunk = h.fc.sim._chunk
+    assert chunk.ticks > 0.8 * h.fc.tick and chunk.ticks / chunk.chunks > 5  # in chunks
+    assert want_states[:, 2].max() > 4.0  # it flew
+    assert np.abs(want_states[:, 23:29]).max() > 0.0  # with the compensator on
+    np.testing.assert_array_equal(got_states, want_states)
+    assert len(got_msgs) == len(want_msgs)
+    for got, want in zip(got_msgs, want_msgs, strict=True):
+        assert got == want

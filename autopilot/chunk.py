@@ -66,15 +66,11 @@ def _fly(s, p, d, n):
 drop_stale([_fly], (*batch.SOURCES, __file__))
 
 
-def warm_up() -> float:
-    """Compile (or load from the cache) the chunk kernel; returns the seconds it took."""
-    import time
-
-    t0 = time.perf_counter()
+def warm_up() -> None:
+    """Compile (or load from the cache) the chunk kernel, for the types ``Chunk.fly`` passes."""
     s, p = np.zeros(N_STATE), np.zeros(batch.N_PARAM)
     p[batch.RATES : batch.RATES + 3] = (1.0, 1.0, 1e-3)
     _fly(s, p, np.zeros((1, 6)), 0)
-    return time.perf_counter() - t0
 
 
 class Chunk:

@@ -98,12 +98,9 @@ class Simulation:
         p = self.params
         self.rate_hz = p["SIM_RATE_HZ"]  # Hz, fixed for this simulation's life
         self.rates_at_boot = (p["SIM_RATE_HZ"], p["POS_RATE_HZ"], p["ATT_RATE_HZ"])
-        self._chunk = None
+        self._chunk = None  # the compiled chunk, made by warm_up (or the first advance)
         if backend == "compiled":
             require_numba("--backend compiled")
-            from quad_sitl.autopilot.chunk import Chunk  # imports numba: about a second
-
-            self._chunk = Chunk()
         self._n_pos = self.rate_hz // p["POS_RATE_HZ"]
         self._n_att = self.rate_hz // p["ATT_RATE_HZ"]
         self.plant = self._new_plant(state)
@@ -190,11 +187,34 @@ class Simulation:
             self._step_battery(BATTERY_TICKS * self.plant.dt)
         return x
 
+    @property
+    def warm(self) -> bool:
+        """Whether the compiled code this simulation flies is loaded (always, but for the
+        compiled backend before ``warm_up``)."""
+        return self.backend != "compiled" or self._chunk is not None
+
+    def warm_up(self) -> float:
+        """Import numba and compile, or load from numba's cache, what the compiled backend
+        flies: the chunk, and the plant's step of each model for the ticks between chunks.
+        Returns the seconds it took (a minute on a cold cache, under one warm)."""
+        t0 = time.perf_counter()
+        if self.backend in ("numba", "compiled"):
+            from quad_sitl.autopilot.chunk import Chunk, warm_up
+            from quad_sitl.sitl.fast import warm_up as warm_up_plant
+
+            warm_up_plant()
+            if self.backend == "compiled":
+                warm_up()
+                self._chunk = Chunk()
+        return time.perf_counter() - t0
+
     def advance(self, n: int) -> None:
         """``n`` physics ticks, as ``n`` calls of ``step``: with the compiled backend in one
         chunk where it can (``autopilot/chunk.py``), up to the next battery step. The
         reference and the parameters are held over them: the caller changes them between
         calls."""
+        if not self.warm:
+            self.warm_up()
         chunk = self._chunk
         while n > 0:
             m = min(n, BATTERY_TICKS - self.tick % BATTERY_TICKS)

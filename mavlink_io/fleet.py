@@ -24,7 +24,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from quad_sitl.mavlink_io.server import MAX_CATCH_UP_TICKS, LoopStats
+from quad_sitl.mavlink_io.server import MAX_CATCH_UP_TICKS, LoopStats, boot
 from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
 
@@ -73,21 +73,25 @@ class Fleet:
                 if m.failed is None:
                     self._guard(m, m.vehicle.handle, link, addr, msg)
 
-    def step(self) -> None:
-        """One world tick: every running vehicle advances by ``dt`` of its own time."""
-        self.world_tick += 1
+    def step(self, n: int = 1) -> None:
+        """``n`` world ticks: every running vehicle advances by ``n·dt`` of its own time, in
+        chunks where its backend flies them (``MavlinkVehicle.advance``)."""
+        self.world_tick += n
         world_dt = self.dt
         for m in self.members:
             if m.failed is not None:
                 continue
-            dt = m.vehicle.fc.dt
-            if dt == world_dt and not m.owed:  # the common case: one tick, nothing owed
-                self._guard(m, m.vehicle.tick)
+            v = m.vehicle
+            dt = v.fc.dt
+            if dt == world_dt and not m.owed:  # the common case: its ticks are the world's
+                left = n
+                while left > 0 and m.failed is None:
+                    left -= self._guard(m, v.advance, left) or left
                 continue
-            m.owed += world_dt
+            m.owed += n * world_dt
             while m.owed >= 0.5 * dt and m.failed is None:
                 m.owed -= dt
-                self._guard(m, m.vehicle.tick)
+                self._guard(m, v.tick)
 
     def run(
         self,
@@ -103,7 +107,9 @@ class Fleet:
         stats = self.stats
         stats.reset(0.0)
         next_report = wall0 + 1.0
-        last_start = None
+        last_start, last_done = None, 1
+        boot(self.vehicles, lambda: self.running)
+        wall0 = time.monotonic()
         while self.running and (n_end is None or self.world_tick - tick0 < n_end):
             if paced:
                 deadline = wall0 + (self.world_tick - tick0) * period
@@ -113,23 +119,32 @@ class Fleet:
                     continue
             self.poll(0)
             busy0 = time.monotonic()
-            for _ in range(MAX_CATCH_UP_TICKS):
+            ran = 0
+            while ran < MAX_CATCH_UP_TICKS:
                 k = self.world_tick - tick0
                 if n_end is not None and k >= n_end:
                     break
                 start = time.monotonic()
+                limit = MAX_CATCH_UP_TICKS - ran  # as Server.run: the ticks due, in chunks
                 if paced:
                     deadline = wall0 + k * period
                     if start < deadline:
                         break
-                    late = start - deadline
-                    stats.late.append(late)
-                    if late > period:
-                        stats.overruns += 1
+                    limit = min(limit, int((start - wall0) / period) - k + 1)
+                if n_end is not None:
+                    limit = min(limit, n_end - k)
+                done = max(limit, 1)
+                self.step(done)
+                ran += done
+                if paced:
+                    for j in range(done):
+                        late = start - (deadline + j * period)
+                        stats.late.append(late)
+                        if late > period:
+                            stats.overruns += 1
                 if last_start is not None:
-                    stats.periods.append(start - last_start)
-                last_start = start
-                self.step()
+                    stats.periods.extend([(start - last_start) / last_done] * last_done)
+                last_start, last_done = start, done
             now = time.monotonic()
             stats.busy_s += now - busy0
             if now >= next_report:
@@ -147,11 +162,13 @@ class Fleet:
                     every_second(self, summary)
                 stats.reset(world_t)
 
-    def _guard(self, m: Member, fn: Callable, *args) -> None:
+    def _guard(self, m: Member, fn: Callable, *args):
+        """``fn(*args)``, or None when it raised (and the vehicle is stopped)."""
         try:
-            fn(*args)
+            return fn(*args)
         except Exception as exc:  # one vehicle's bug stops that vehicle, not the fleet
             self._fail(m, exc)
+            return None
 
     def _fail(self, m: Member, exc: Exception) -> None:
         v = m.vehicle

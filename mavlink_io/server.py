@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import select
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,6 +28,8 @@ from dataclasses import dataclass, field
 from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
 MAX_CATCH_UP_TICKS = 50  # ticks run back to back before input is polled again
+BOOT_SAY_AFTER_S = 0.5  # wall s of compiling before the vehicle says it is compiling
+COMPILING_TEXT = "Compiling the flight code (numba): a minute or two after an install"
 
 
 @dataclass
@@ -97,12 +100,17 @@ class Server:
             for addr, msg in link.receive():
                 self.vehicle.handle(link, addr, msg)
 
+    def boot(self) -> None:
+        """Make the compiled code ready before the clock starts (``boot``)."""
+        boot([self.vehicle], lambda: self.running)
+
     def run(
         self,
         duration: float | None = None,
         every_second: Callable[[MavlinkVehicle, dict], None] | None = None,
     ) -> None:
         """Run until ``duration`` simulated seconds have passed or ``running`` is cleared."""
+        self.boot()
         vehicle = self.vehicle
         fc = vehicle.fc
         boots, dt = fc.boots, fc.dt
@@ -187,3 +195,41 @@ class Server:
                 if every_second is not None:
                     every_second(vehicle, summary)
                 stats.reset(vehicle.fc.t)
+
+
+def boot(vehicles: list[MavlinkVehicle], running: Callable[[], bool]) -> None:
+    """Make the compiled code of ``vehicles`` ready before their clocks start: heartbeat BOOT
+    once a second (the first at once) while it compiles, or loads from numba's cache, in a
+    thread, and say so in STATUSTEXT. Input waits in the sockets until the clocks start at
+    tick 0, so lockstep holds: nothing is handled at a tick the compile chose."""
+    cold = [v for v in vehicles if not v.fc.sim.warm]
+    if not cold:
+        return
+    result: dict[str, object] = {}
+
+    def work() -> None:
+        try:  # the first compiles or loads; the others find it in this process
+            result["seconds"] = sum(v.fc.sim.warm_up() for v in cold)
+        except BaseException as exc:  # re-raised in the caller's thread
+            result["error"] = exc
+
+    worker = threading.Thread(target=work, name="quad-sitl warm-up", daemon=True)
+    worker.start()
+    t0 = time.monotonic()
+    next_beat, said = t0, False
+    while worker.is_alive() and running():
+        now = time.monotonic()
+        if now >= next_beat:
+            next_beat = now + 1.0
+            for v in vehicles:
+                v.broadcast(v.telemetry.heartbeat(booting=True))
+        if not said and now - t0 > BOOT_SAY_AFTER_S:
+            said = True
+            for v in vehicles:
+                v.statustext(COMPILING_TEXT, "notice")
+        worker.join(max(0.0, min(0.05, next_beat - time.monotonic())))
+    if "error" in result:
+        raise result["error"]  # type: ignore[misc]
+    if "seconds" in result:
+        for v in vehicles:
+            v.statustext(f"Flight code ready in {result['seconds']:.1f} s (compiled)", "info")

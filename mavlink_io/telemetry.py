@@ -153,7 +153,8 @@ class Telemetry:
 
     # --- builders -------------------------------------------------------------------------
 
-    def heartbeat(self):
+    def heartbeat(self, booting: bool = False):
+        """HEARTBEAT; ``booting``: system_status BOOT, while the flight code is compiled."""
         v = self.fc.snapshot()
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
         base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -164,7 +165,7 @@ class Telemetry:
             identity.AUTOPILOT,
             base,
             int(v.mode),
-            system_status(v),
+            M.MAV_STATE_BOOT if booting else system_status(v),
         )
 
     def sys_status(self):

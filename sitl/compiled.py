@@ -10,6 +10,8 @@ install of everything else.
 
 from __future__ import annotations
 
+import importlib.util
+
 from quad_sitl.sitl.errors import InputError
 
 INSTALL_HINT = "pip install 'quad-sitl[fast]'"
@@ -32,7 +34,13 @@ def numba_available() -> bool:
     return True
 
 
+def numba_installed() -> bool:
+    """Whether numba is installed here, without importing it (a vehicle checks this before
+    its first heartbeat, and imports numba after it)."""
+    return importlib.util.find_spec("numba") is not None
+
+
 def require_numba(what: str) -> None:
     """Raise ``InputError`` saying that ``what`` needs numba, and how to get it."""
-    if not numba_available():
+    if not numba_installed():
         raise InputError(f"{what} needs the compiled backend (numba): {INSTALL_HINT}")

@@ -61,8 +61,7 @@ def _stage(x0, k, f, xs, a, b, c, ca, sa, cb, sb, cc, sc, trig):
     return c1, s1, c2, s2, c3, s3
 
 
-def _make_rk4(accel, trig):
-    @numba.njit(cache=True)
+def _make_rk4(accel, trig, name: str):
     def rk4(x0, w, q, p, dt, xs, out):
         """One RK4 step of ``dt`` [s] from state ``x0`` (12,) with rotor speeds ``w`` (4,)
         held, into ``out`` (12,); ``xs`` (12,) is scratch, ``p`` is ``airframe_vector``."""
@@ -94,10 +93,18 @@ def _make_rk4(accel, trig):
         for i in range(12):
             out[i] = x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
-    return rk4
+    # A name of its own: numba's on-disk cache files a function under its qualified name and
+    # line, so the two closures of this factory shared one entry and a process could load one
+    # model's machine code for the other (tests/test_fast.py caught the linear step flying
+    # the nonlinear model).
+    rk4.__name__ = rk4.__qualname__ = name
+    return numba.njit(cache=True)(rk4)
 
 
-RK4 = {"nonlinear": _make_rk4(_NONLINEAR, True), "linear": _make_rk4(_linear_trig, False)}
+RK4 = {
+    "nonlinear": _make_rk4(_NONLINEAR, True, "rk4_nonlinear"),
+    "linear": _make_rk4(_linear_trig, False, "rk4_linear"),
+}
 
 
 _RK4_NONLINEAR, _RK4_LINEAR = RK4["nonlinear"], RK4["linear"]
@@ -156,3 +163,10 @@ class CompiledStep:
     def __call__(self, x: tuple, omega: tuple, q: tuple) -> tuple[float, ...]:
         """All three are tuples of floats (12, 4 and 6)."""
         return self._f(x, omega, q, self._p, self._dt)
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the step of each model."""
+    x, w, q = (0.0,) * 12, (0.0,) * 4, (0.0,) * 6  # the types Plant.step passes
+    for step in _STEP.values():
+        step(x, w, q, np.ones(8), 1e-3)

@@ -47,12 +47,9 @@ class Plant:
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         self.backend = backend
-        self._compiled = None
+        self._compiled = None  # the numba step, made at the first step (importing numba)
         if backend == "numba":
             require_numba("--backend numba")
-            from quad_sitl.sitl.fast import CompiledStep  # imports numba: about a second
-
-            self._compiled = CompiledStep(model, airframe, self.dt)
         self.state: tuple[float, ...] = (
             tuple(float(v) for v in state) if state is not None else LANDED_STATE
         )
@@ -89,6 +86,8 @@ class Plant:
             return self.state
         if self._compiled is not None:
             x = self._compiled(self.state, self.omega, q)
+        elif self.backend == "numba":
+            x = self.compiled_step()(self.state, self.omega, q)
         else:
             x = rk4_step(self._f, t, self.state, self.dt, self._inputs, q, self.airframe)
         if x[2] < 0.0 or (x[2] == 0.0 and x[8] < 0.0):
@@ -97,6 +96,15 @@ class Plant:
             x = ground_contact(x)
         self.state = x
         return x
+
+    def compiled_step(self):
+        """The numba step of this plant, made (numba imported, the step compiled or loaded from
+        its cache) on the first call."""
+        if self._compiled is None:
+            from quad_sitl.sitl.fast import CompiledStep  # imports numba: about a second
+
+            self._compiled = CompiledStep(self.model, self.airframe, self.dt)
+        return self._compiled
 
     def _resting(self) -> bool:
         x = self.state

@@ -107,3 +107,14 @@ def wait_for(m, kind: str, predicate, timeout: float):
             if predicate(msg):
                 return msg
     raise AssertionError(f"timed out waiting for {kind}; last: {last}")
+
+
+@pytest.fixture(scope="session")
+def compiled_code() -> float:
+    """The compiled backend's code built (or loaded from numba's cache) in this process, so
+    that a vehicle started with ``--backend compiled`` finds it in the cache and boots in a
+    second: a cold compile takes about a minute, and the vehicle boots that long."""
+    pytest.importorskip("numba")
+    from quad_sitl.autopilot.simulation import Simulation
+
+    return Simulation(backend="compiled").warm_up()

@@ -142,3 +142,68 @@ def test_the_compiled_vehicle_flies_every_mode_as_the_readable_one_message_for_m
     assert len(got_msgs) == len(want_msgs)
     for got, want in zip(got_msgs, want_msgs, strict=True):
         assert got == want
+
+
+# --- start-up: the clock waits for the compiled code -----------------------------------------
+
+
+def test_the_vehicle_heartbeats_boot_while_it_compiles_and_starts_its_clock_when_ready():
+    """A compile is made slow on purpose (a minute on a cold cache cannot be ordered up):
+    meanwhile the vehicle says BOOT and why, and an ARM sent then is handled at tick 0."""
+    import threading
+    import time
+
+    from pymavlink import mavutil
+    from quad_sitl.autopilot.flight import FlightController
+    from quad_sitl.mavlink_io.links import Endpoint, UdpLink, free_udp_port
+    from quad_sitl.mavlink_io.server import Server
+    from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
+
+    fc = FlightController(ParameterSet({"ARMING_CHECK": 0}), backend="compiled")
+    real_warm_up = fc.sim.warm_up
+
+    def slow_warm_up():
+        time.sleep(2.5)
+        return real_warm_up()
+
+    fc.sim.warm_up = slow_warm_up
+    port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    link = UdpLink(Endpoint("out", "127.0.0.1", port), 1, 1)
+    server = Server(MavlinkVehicle(fc, 1), [link], speedup=1.0)
+    runner = threading.Thread(target=server.run, args=(4.0,), daemon=True)
+    t0 = time.monotonic()
+    runner.start()
+    try:
+        first = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
+        assert first is not None and first.system_status == M.MAV_STATE_BOOT
+        assert time.monotonic() - t0 < 1.0
+        assert fc.tick == 0
+        gcs.mav.command_long_send(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0)  # GUIDED
+        gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # ARM, while booting
+        texts, statuses, acks = [], [], []
+        while time.monotonic() - t0 < 4.5:
+            msg = gcs.recv_match(blocking=True, timeout=0.5)
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            if kind == "STATUSTEXT":
+                texts.append(msg.text)
+            elif kind == "HEARTBEAT":
+                statuses.append(msg.system_status)
+            elif kind == "COMMAND_ACK" and msg.command == 400:
+                acks.append((msg.result, fc.tick))
+                assert fc.tick <= 50  # answered at the clock's start, not at a compile's end
+            if acks and statuses and statuses[-1] != M.MAV_STATE_BOOT:
+                break
+        assert any("Compiling the flight code" in t for t in texts), texts
+        assert any(t.startswith("Flight code ready in") for t in texts), texts
+        assert M.MAV_STATE_BOOT in statuses[:2]
+        assert acks and acks[0][0] == M.MAV_RESULT_ACCEPTED
+        assert statuses[-1] != M.MAV_STATE_BOOT
+        assert fc.sim.warm
+    finally:
+        server.running = False
+        runner.join(10)
+        link.close()
+        gcs.close()

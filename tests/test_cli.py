@@ -136,7 +136,7 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
 
 @pytest.mark.slow
 def test_bench_prints_every_figure():
-    args = "--duration 2 --backend python --realtime-seconds 3 --fleet-sizes 2 --soak-hours 0.01"
+    args = "--duration 2 --backend compiled --realtime-seconds 3 --fleet-sizes 2 --soak-hours 0.01"
     r = run("bench", *args.split())
     assert r.returncode == 0, r.stderr
     for marker in (
@@ -152,6 +152,8 @@ def test_bench_prints_every_figure():
         "6. PARAM_SET round trip",
         "bare write + fsync + rename",
         "7. first HEARTBEAT",
+        "compiled, numba's cache warm",
+        "ARM accepted",
         "kernel",
         "8. a 1000-item mission",
         "9. ",

@@ -178,8 +178,10 @@ def fleet_process(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("cores")
-def test_the_swarm_client_flies_ten_vehicles_of_one_process(fleet_process):
-    f = fleet_process(10, "--spacing", "4")
+def test_the_swarm_client_flies_ten_vehicles_of_one_process(fleet_process, compiled_code):
+    # The compiled vehicle (autopilot/chunk.py), which the many vehicles need; the
+    # readable one flies the fleet's other tests.
+    f = fleet_process(10, "--spacing", "4", "--backend", "compiled")
     out = subprocess.run(
         [sys.executable, str(ROOT / "tests" / "clients" / "swarm.py"), "10", str(f.sdk), "4"],
         capture_output=True,

@@ -58,7 +58,8 @@ def clock_reads(path: Path) -> list[str]:
     return found
 
 
-# The one clock read allowed: Simulation.run reports how long its flight took in wall time.
+# The one clock read allowed: Simulation.run reports how long its flight took in wall time,
+# and Simulation.warm_up how long the compile took.
 ALLOWED = {"autopilot/simulation.py": {"time.perf_counter"}}
 
 

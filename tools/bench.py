@@ -48,15 +48,20 @@ def measure_headless(backend: str, duration: float) -> tuple[float, float]:
     """(realtime factor, first-run setup seconds) for one backend."""
     t0 = time.perf_counter()
     sim = Simulation(state=hover_state(), backend=backend)
-    sim.step()  # compiles the numba kernel on its first use
+    sim.warm_up()  # compiles, or loads from numba's cache, what the backend flies
+    sim.step()
     setup = time.perf_counter() - t0
     ref = sim.reference
     ref.x, ref.y, ref.z, ref.psi = 1.0, 1.0, ref.z + 1.0, 0.5
     n = int(duration * sim.params["SIM_RATE_HZ"])
-    step = sim.step
     t0 = time.perf_counter()
-    for _ in range(n):
-        step()
+    if backend == "compiled":
+        for _ in range(n // 20):  # as the vehicle flies it: a chunk between mode updates
+            sim.advance(20)
+    else:
+        step = sim.step
+        for _ in range(n):
+            step()
     return duration / (time.perf_counter() - t0), setup
 
 
@@ -415,7 +420,9 @@ def measure_tick_cpu(state: str, seconds: float = 5.0) -> float:
         m.close()
 
 
-def measure_fleet(n: int, seconds: float, state: str, speedup: str = "1") -> dict[str, float]:
+def measure_fleet(
+    n: int, seconds: float, state: str, speedup: str = "1", backend: str = "python"
+) -> dict[str, float]:
     """``run --count n`` with default telemetry, vehicles 1 and n watched by pymavlink on their
     SDK ports: their clock rates (simulated over wall seconds, from SYSTEM_TIME) and vehicle
     1's mean on-time share (its ON_TIME reports, the fleet's loop), after a warm-up."""
@@ -440,12 +447,15 @@ def measure_fleet(n: int, seconds: float, state: str, speedup: str = "1") -> dic
         "--quiet",
         "--speedup",
         speedup,
+        "--backend",
+        backend,
     )
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         for m in links.values():
-            if m.wait_heartbeat(timeout=60) is None:
-                raise RuntimeError(f"--count {n}: no heartbeat")
+            if m.recv_match(type="HEARTBEAT", condition="HEARTBEAT.system_status != 0",
+                            blocking=True, timeout=120) is None:  # fmt: skip
+                raise RuntimeError(f"--count {n}: no heartbeat past BOOT")
         time.sleep(3.0)
         for m in links.values():
             while m.recv_match(blocking=False) is not None:
@@ -518,23 +528,45 @@ def _proc_cpu(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def measure_first_heartbeat(state: str, runs: int = 5) -> list[float]:
+def measure_first_heartbeat(state: str, runs: int = 5, backend: str = "python") -> list[float]:
+    return [t for t, _ in measure_start(state, runs, backend, arm=False)]
+
+
+def measure_start(
+    state: str, runs: int, backend: str, arm: bool = True
+) -> list[tuple[float, float]]:
+    """Per launch: (s to the first HEARTBEAT, s to an ARM accepted, sent at once and again
+    every 0.2 s until it is; nan if ``arm`` is False)."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     out = []
     for _ in range(runs):
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind(("127.0.0.1", 0))
-        sock.settimeout(10)
+        sock.settimeout(30)
         parser = mavlink.MAVLink(None)
+        gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         t0 = time.monotonic()
-        proc = start_vehicle(Path(state), sock.getsockname()[1])
+        proc = start_vehicle(Path(state) / f"start-{backend}", sock.getsockname()[1],
+                             "--backend", backend,
+                             "--set", "ARMING_CHECK=0")  # fmt: skip
+        first = armed = math.nan
         try:
-            while True:
-                data, _ = sock.recvfrom(4096)
-                if any(m.get_type() == "HEARTBEAT" for m in parser.parse_buffer(data) or []):
-                    out.append(time.monotonic() - t0)
-                    break
+            peer, sent = None, 0.0
+            while math.isnan(armed):
+                data, peer = sock.recvfrom(4096)
+                for m in parser.parse_buffer(data) or []:
+                    if m.get_type() == "HEARTBEAT" and math.isnan(first):
+                        first = time.monotonic() - t0
+                        if not arm:
+                            armed = math.inf
+                    if m.get_type() == "COMMAND_ACK" and m.command == 400 and m.result == 0:
+                        armed = time.monotonic() - t0
+                if arm and time.monotonic() - sent > 0.2:
+                    sent = time.monotonic()
+                    sock.sendto(gcs.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+                                .pack(gcs), peer)  # fmt: skip
+            out.append((first, armed if arm else math.nan))
         finally:
             proc.terminate()
             proc.wait(10)
@@ -670,22 +702,29 @@ def run_bench(
     """Every figure of issue 16's targets (items 1-6) and the rest (7-10), each with its
     target and a verdict."""
     print(f"quad-sitl bench, {time.strftime('%Y-%m-%d %H:%M')}; {_machine()}")
-    backends = ["python", "numba"] if backend == "all" else [backend]
+    backends = ["python", "numba", "compiled"] if backend == "all" else [backend]
+    if "compiled" in backends:  # compile now, once, so no vehicle below waits on it
+        warm = Simulation(backend="compiled").warm_up()
+        print(f"   (the compiled backend's code ready in {warm:.1f} s: compiled or loaded)")
     print(f"0. headless, nonlinear plant, full cascade, default rates ({duration:g} s simulated):")
-    notes = {"python": "the readable reference", "numba": "plant compiled, cascade in Python"}
+    notes = {
+        "python": "the readable reference",
+        "numba": "plant compiled, cascade in Python",
+        "compiled": "plant and cascade compiled, 20 ticks a call, as the vehicle flies them",
+    }
     for b in backends:
         try:
             factor, setup = measure_headless(b, duration)
         except ImportError:
-            print(f"   {b:<7} not importable here")
+            print(f"   {b:<8} not importable here")
             continue
         print(
-            f"   {b:<7} {factor:8.1f}x real time  ({_verdict(factor >= TARGET_HEADLESS)} "
+            f"   {b:<8} {factor:8.1f}x real time  ({_verdict(factor >= TARGET_HEADLESS)} "
             f"{TARGET_HEADLESS:g}x; setup {setup:.2f} s; {notes[b]})"
         )
     kernel = measure_batch(1, duration) / 1000.0
     print(
-        f"   kernel  {kernel:8.1f}x real time  ({_verdict(kernel >= TARGET_HEADLESS)} "
+        f"   kernel   {kernel:8.1f}x real time  ({_verdict(kernel >= TARGET_HEADLESS)} "
         f"{TARGET_HEADLESS:g}x; plant and cascade compiled: autopilot/batch.py, N = 1)"
     )
     with tempfile.TemporaryDirectory(prefix="quad-sitl-bench-") as state:
@@ -694,7 +733,7 @@ def run_bench(
             ground = measure_run("max", 30.0, state, backend=b)
             hover = measure_run("max", 30.0, state, backend=b, fly=True)
             print(
-                f"   {b:<7} flying {hover:6.1f}x ({_verdict(hover >= TARGET_MAX)} "
+                f"   {b:<8} flying {hover:6.1f}x ({_verdict(hover >= TARGET_MAX)} "
                 f"{TARGET_MAX:g}x); on the ground {ground:6.1f}x"
             )
         try:
@@ -706,13 +745,12 @@ def run_bench(
                 "(pip install '.[test]')"
             )
         else:
-            f_100 = measure_run(
-                "100", 500.0, state, with_clients=True, backend=backends[0], fly=True
-            )
-            print(
-                f"2. run --speedup 100, flying, MAVProxy and MAVSDK connected ({backends[0]}): "
-                f"{f_100:.1f}x ({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %)"
-            )
+            for b in dict.fromkeys((backends[0], backends[-1])):
+                f_100 = measure_run("100", 500.0, state, with_clients=True, backend=b, fly=True)
+                print(
+                    f"2. run --speedup 100, flying, MAVProxy and MAVSDK connected ({b}): "
+                    f"{f_100:.1f}x ({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %)"
+                )
         bare = measure_bare_loop(realtime_s)
         rt = measure_realtime(realtime_s, state)
         cpu = measure_tick_cpu(state)
@@ -730,21 +768,23 @@ def run_bench(
             f"4. run --count N at 1x, default telemetry, {realtime_s:g} s each (vehicles 1 and "
             f"N watched; single vehicle {single:.2f} % on time):"
         )
-        largest = 0
-        for n in fleet_sizes:
-            f = measure_fleet(n, realtime_s, state)
-            rates = [f[f"rate_{i}"] for i in (1, n)]
-            holds = all(abs(r - 1) <= 0.01 for r in rates) and single - f["on_time_pct"] <= 1
-            largest = n if holds else largest
+        for b in dict.fromkeys((backends[0], backends[-1])):
+            largest = 0
+            for n in fleet_sizes:
+                f = measure_fleet(n, realtime_s, state, backend=b)
+                rates = [f[f"rate_{i}"] for i in (1, n)]
+                holds = all(abs(r - 1) <= 0.01 for r in rates) and single - f["on_time_pct"] <= 1
+                largest = n if holds else largest
+                print(
+                    f"   {b:<8} N = {n:<4} clocks {rates[0]:.4f}x, {rates[-1]:.4f}x wall; on "
+                    f"time {f['on_time_pct']:.2f} % ({_verdict(holds)} within 1 % and 1 point)"
+                )
+            n_fast = min(10, max(fleet_sizes))
+            fast = measure_fleet(n_fast, realtime_s, state, speedup="max", backend=b)
             print(
-                f"   N = {n:<4} clocks {rates[0]:.4f}x, {rates[-1]:.4f}x wall; on time "
-                f"{f['on_time_pct']:.2f} % ({_verdict(holds)} within 1 % and 1 point)"
+                f"   {b:<8} largest N holding 1x: {largest or 'none measured'} (target 100); "
+                f"--count {fast['n']} --speedup max: {fast['rate_1']:.1f}x"
             )
-        fast = measure_fleet(min(10, max(fleet_sizes)), realtime_s, state, speedup="max")
-        print(
-            f"   largest N holding 1x: {largest or 'none measured'} (target 100); "
-            f"--count {fast['n']} --speedup max: {fast['rate_1']:.1f}x"
-        )
         list_s, rtts = measure_params(state)
         bare_w = measure_bare_write(state)
         p99, p99_bare = _p99(rtts), _p99(bare_w)
@@ -760,6 +800,15 @@ def run_bench(
             f"7. first HEARTBEAT after launch: {', '.join(f'{t:.2f}' for t in hb)} s "
             f"({_verdict(max(hb) <= 1.0)} 1.0 s)"
         )
+        if "compiled" in backends:
+            starts = measure_start(state, 3, "compiled")
+            first, armed = max(t for t, _ in starts), max(a for _, a in starts)
+            print(
+                f"   compiled, numba's cache warm: first HEARTBEAT (BOOT while it loads) "
+                f"{', '.join(f'{t:.2f}' for t, _ in starts)} s ({_verdict(first <= 1.0)} 1.0 s); "
+                f"ARM accepted {', '.join(f'{a:.2f}' for _, a in starts)} s after launch "
+                f"({_verdict(armed <= 2.0)} 2 s)"
+            )
         mission = measure_mission(state)
         print(
             f"8. a {mission['items']}-item mission from pymavlink at 1x: upload "

@@ -364,7 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="every speed figure: headless, over MAVLink, batch")
     p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
-    p.add_argument("--backend", choices=["all", "python", "numba"], default="all")
+    p.add_argument("--backend", choices=["all", *SIM_BACKENDS], default="all")
     p.add_argument(
         "--realtime-seconds",
         type=float,

@@ -540,6 +540,8 @@ def measure_start(
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     out = []
+    own = Path(state) / f"start-{backend}"  # ARMING_CHECK=0 is saved there, not in ``state``
+    own.mkdir(exist_ok=True)
     for _ in range(runs):
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind(("127.0.0.1", 0))
@@ -547,8 +549,7 @@ def measure_start(
         parser = mavlink.MAVLink(None)
         gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         t0 = time.monotonic()
-        proc = start_vehicle(Path(state) / f"start-{backend}", sock.getsockname()[1],
-                             "--backend", backend,
+        proc = start_vehicle(own, sock.getsockname()[1], "--backend", backend,
                              "--set", "ARMING_CHECK=0")  # fmt: skip
         first = armed = math.nan
         try:

@@ -160,3 +160,12 @@ def test_bench_prints_every_figure():
         "10. soak",
     ):
         assert marker in r.stdout, marker
+
+
+def test_each_headless_command_defaults_to_its_fastest_backend_where_it_runs(monkeypatch):
+    from quad_sitl.tools import cli
+
+    assert cli.fastest_backend("step") == "python"
+    assert cli.fastest_backend("reproduce") == ("compiled" if cli.numba_installed() else "python")
+    monkeypatch.setattr(cli, "numba_installed", lambda: False)  # an install without [fast]
+    assert cli.fastest_backend("reproduce") == "python"

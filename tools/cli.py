@@ -26,6 +26,7 @@ from quad_sitl.sitl.compiled import (
     INSTALL_HINT,
     SIM_BACKENDS,
     numba_available,
+    numba_installed,
     require_numba,
 )
 from quad_sitl.sitl.errors import InputError
@@ -122,6 +123,19 @@ def _json_num(v):
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
+# The backend each headless command defaults to: the fastest in wall time, start-up included,
+# measured with each (docs/performance.md). step's 8 s of flight cost less in Python than the
+# second numba takes to import and load; the study's hundreds of flights are twice as fast
+# compiled. poles simulates nothing, and tune and sweep fly the batch stepper.
+FASTEST = {"step": "python", "reproduce": "compiled"}
+
+
+def fastest_backend(command: str) -> str:
+    """The backend ``command`` flies by default: ``FASTEST``'s, where it can run here."""
+    backend = FASTEST[command]
+    return backend if backend == "python" or numba_installed() else "python"
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from quad_sitl.tools.study import (
         bound_markdown,
@@ -134,7 +148,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     base = _load_params(args).changed()
     af = _load_airframe(args)
-    rows = run_study(base, backend=args.backend, airframe=af)
+    rows = run_study(base, backend=args.backend or fastest_backend("reproduce"), airframe=af)
     if numba_available():
         seeds = seed_rows(base=base, airframe=af)
         seed_text = seed_markdown(seeds) + "\n" + bound_markdown(seeds, base, airframe=af)
@@ -354,7 +368,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="run the paper's study: Figs. 3-6 and Table II")
     p.add_argument("--out", default="reproduce_out", metavar="DIR")
-    p.add_argument("--backend", choices=SIM_BACKENDS, default="python", help=BACKEND_HELP)
+    p.add_argument(
+        "--backend",
+        choices=SIM_BACKENDS,
+        default=None,
+        help=BACKEND_HELP.replace("default: python", "default: compiled if numba is installed"),
+    )
     _add_common(p)
     p.set_defaults(func=cmd_reproduce, disturbance=None)
 

@@ -19,7 +19,7 @@ from quad_sitl.autopilot.gains import Gains, Limits
 from quad_sitl.autopilot.params import DISTURBANCE_KINDS, ParameterSet
 from quad_sitl.sitl.airframe import Airframe
 from quad_sitl.sitl.battery import Battery, PackSpec
-from quad_sitl.sitl.compiled import SIM_BACKENDS, require_numba
+from quad_sitl.sitl.compiled import SIM_BACKENDS, needs_numba, require_numba_installed
 from quad_sitl.sitl.disturbance import Disturbance, DisturbanceConfig
 from quad_sitl.sitl.plant import Plant
 
@@ -100,7 +100,7 @@ class Simulation:
         self.rates_at_boot = (p["SIM_RATE_HZ"], p["POS_RATE_HZ"], p["ATT_RATE_HZ"])
         self._chunk = None  # the compiled chunk, made by warm_up (or the first advance)
         if backend == "compiled":
-            require_numba("--backend compiled")
+            require_numba_installed("--backend compiled")
         self._n_pos = self.rate_hz // p["POS_RATE_HZ"]
         self._n_att = self.rate_hz // p["ATT_RATE_HZ"]
         self.plant = self._new_plant(state)
@@ -199,8 +199,11 @@ class Simulation:
         Returns the seconds it took (a minute on a cold cache, under one warm)."""
         t0 = time.perf_counter()
         if self.backend in ("numba", "compiled"):
-            from quad_sitl.autopilot.chunk import Chunk, warm_up
-            from quad_sitl.sitl.fast import warm_up as warm_up_plant
+            try:
+                from quad_sitl.autopilot.chunk import Chunk, warm_up
+                from quad_sitl.sitl.fast import warm_up as warm_up_plant
+            except ImportError as exc:
+                raise needs_numba(f"--backend {self.backend}", exc) from None
 
             warm_up_plant()
             if self.backend == "compiled":

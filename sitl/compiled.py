@@ -42,5 +42,18 @@ def numba_installed() -> bool:
 
 def require_numba(what: str) -> None:
     """Raise ``InputError`` saying that ``what`` needs numba, and how to get it."""
+    if not numba_available():
+        raise needs_numba(what)
+
+
+def require_numba_installed(what: str) -> None:
+    """``require_numba`` without importing numba, for a vehicle that imports it after its
+    first heartbeat: where the import then fails, ``needs_numba`` says so."""
     if not numba_installed():
-        raise InputError(f"{what} needs the compiled backend (numba): {INSTALL_HINT}")
+        raise needs_numba(what)
+
+
+def needs_numba(what: str, why: ImportError | None = None) -> InputError:
+    """The error that ``what`` needs numba (which did not import: ``why``)."""
+    detail = f" ({why})" if why is not None else ""
+    return InputError(f"{what} needs the compiled backend (numba){detail}: {INSTALL_HINT}")

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from quad_sitl.sitl.airframe import Airframe
-from quad_sitl.sitl.compiled import require_numba
+from quad_sitl.sitl.compiled import needs_numba, require_numba_installed
 from quad_sitl.sitl.dynamics import MODELS, N_STATES, VIRTUAL_MODELS, rotor_inputs
 from quad_sitl.sitl.integrator import rk4_step
 
@@ -49,7 +49,7 @@ class Plant:
         self.backend = backend
         self._compiled = None  # the numba step, made at the first step (importing numba)
         if backend == "numba":
-            require_numba("--backend numba")
+            require_numba_installed("--backend numba")
         self.state: tuple[float, ...] = (
             tuple(float(v) for v in state) if state is not None else LANDED_STATE
         )
@@ -101,8 +101,10 @@ class Plant:
         """The numba step of this plant, made (numba imported, the step compiled or loaded from
         its cache) on the first call."""
         if self._compiled is None:
-            from quad_sitl.sitl.fast import CompiledStep  # imports numba: about a second
-
+            try:
+                from quad_sitl.sitl.fast import CompiledStep  # imports numba: about a second
+            except ImportError as exc:
+                raise needs_numba("--backend numba", exc) from None
             self._compiled = CompiledStep(self.model, self.airframe, self.dt)
         return self._compiled
 

@@ -166,6 +166,6 @@ def test_each_headless_command_defaults_to_its_fastest_backend_where_it_runs(mon
     from quad_sitl.tools import cli
 
     assert cli.fastest_backend("step") == "python"
-    assert cli.fastest_backend("reproduce") == ("compiled" if cli.numba_installed() else "python")
-    monkeypatch.setattr(cli, "numba_installed", lambda: False)  # an install without [fast]
+    assert cli.fastest_backend("reproduce") == ("compiled" if cli.numba_available() else "python")
+    monkeypatch.setattr(cli, "numba_available", lambda: False)  # an install without [fast]
     assert cli.fastest_backend("reproduce") == "python"

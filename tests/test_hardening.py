@@ -323,3 +323,8 @@ def test_without_numba_the_vehicle_flies_and_the_compiled_commands_say_what_to_i
     r = run_cli("run", "--out", f"udp:127.0.0.1:{free_udp_port()}", "--state-dir",
                 str(tmp_path), "--duration", "1", "--quiet", env=env)  # fmt: skip
     assert r.returncode == 0, r.stderr
+    # The compiled vehicle finds numba missing after its first heartbeat, and says so.
+    r = run_cli("run", "--out", f"udp:127.0.0.1:{free_udp_port()}", "--state-dir",
+                str(tmp_path), "--duration", "1", "--quiet", "--backend", "compiled",
+                env=env)  # fmt: skip
+    assert r.returncode == 2 and "quad-sitl[fast]" in r.stderr, r.stderr

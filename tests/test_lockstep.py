@@ -4,6 +4,7 @@ fixed ticks through the server's schedule; the server runs with a real UDP link.
 
 import math
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quad_sitl.autopilot.flight import FlightController
 from quad_sitl.mavlink_io.links import Endpoint, UdpLink
@@ -16,8 +17,8 @@ M = mavlink
 DURATION = 4.0  # s simulated
 
 
-def scripted_run(speedup: float) -> list[tuple[float, ...]]:
-    fc = FlightController()
+def scripted_run(speedup: float, backend: str = "python") -> list[tuple[float, ...]]:
+    fc = FlightController(backend=backend)
     vehicle = MavlinkVehicle(fc, 1)
     link = UdpLink(Endpoint("out", "127.0.0.1", free_udp_port()), 1, 1)
     server = Server(vehicle, [link], speedup)
@@ -53,6 +54,7 @@ def scripted_run(speedup: float) -> list[tuple[float, ...]]:
         server.at_tick(tick, lambda v: states.append(v.fc.state))
     server.run(DURATION)
     link.close()
+    scripted_run.chunk_ticks = fc.sim._chunk.ticks if fc.sim._chunk is not None else 0
     return states
 
 
@@ -63,3 +65,16 @@ def test_same_trajectory_at_1x_10x_and_max():
     assert len(slow) == len(fast) == len(fastest) == 400
     assert slow == fast == fastest  # bit for bit
     assert slow[-1][2] > 2.5 and slow[-1][0] > 0.3  # and it did fly the script
+
+
+def test_the_compiled_vehicle_keeps_lockstep_and_flies_as_the_numba_one():
+    """In chunks (autopilot/chunk.py), at 10x and as fast as possible, and per tick on the
+    compiled plant: the same trajectory, bit for bit."""
+    pytest.importorskip("numba")
+    per_tick = scripted_run(math.inf, "numba")
+    fast = scripted_run(10.0, "compiled")
+    fastest = scripted_run(math.inf, "compiled")
+    assert scripted_run.chunk_ticks > 0.5 * DURATION * 1000  # most of them in chunks
+    assert len(fast) == len(fastest) == 400
+    assert fast == fastest == per_tick
+    assert fast[-1][2] > 2.5 and fast[-1][0] > 0.3

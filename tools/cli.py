@@ -26,7 +26,6 @@ from quad_sitl.sitl.compiled import (
     INSTALL_HINT,
     SIM_BACKENDS,
     numba_available,
-    numba_installed,
     require_numba,
 )
 from quad_sitl.sitl.errors import InputError
@@ -133,7 +132,7 @@ FASTEST = {"step": "python", "reproduce": "compiled"}
 def fastest_backend(command: str) -> str:
     """The backend ``command`` flies by default: ``FASTEST``'s, where it can run here."""
     backend = FASTEST[command]
-    return backend if backend == "python" or numba_installed() else "python"
+    return backend if backend == "python" or numba_available() else "python"
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from quad_sitl.mavlink_io.server import MAX_CATCH_UP_TICKS, LoopStats, boot
+from quad_sitl.mavlink_io.server import MAX_CATCH_UP_TICKS, LoopStats, boot, ticks_due
 from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
 
@@ -107,7 +107,7 @@ class Fleet:
         stats = self.stats
         stats.reset(0.0)
         next_report = wall0 + 1.0
-        last_start, last_done = None, 1
+        stats.last_start = None
         boot(self.vehicles, lambda: self.running)
         wall0 = time.monotonic()
         while self.running and (n_end is None or self.world_tick - tick0 < n_end):
@@ -130,21 +130,13 @@ class Fleet:
                     deadline = wall0 + k * period
                     if start < deadline:
                         break
-                    limit = min(limit, int((start - wall0) / period) - k + 1)
+                    limit = min(limit, ticks_due(start, wall0, period, k))
                 if n_end is not None:
                     limit = min(limit, n_end - k)
                 done = max(limit, 1)
                 self.step(done)
                 ran += done
-                if paced:
-                    for j in range(done):
-                        late = start - (deadline + j * period)
-                        stats.late.append(late)
-                        if late > period:
-                            stats.overruns += 1
-                if last_start is not None:
-                    stats.periods.extend([(start - last_start) / last_done] * last_done)
-                last_start, last_done = start, done
+                stats.ran(start, done, deadline if paced else None, period)
             now = time.monotonic()
             stats.busy_s += now - busy0
             if now >= next_report:

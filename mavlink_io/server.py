@@ -42,6 +42,26 @@ class LoopStats:
     busy_s: float = 0.0
     sim0: float = 0.0
     wall0: float = field(default_factory=time.monotonic)
+    last_start: float | None = None  # wall s the last run of ticks started (kept by reset)
+    last_done: int = 1  # how many ticks it ran
+
+    def ran(self, start: float, done: int, deadline: float | None, period: float) -> None:
+        """Record a run of ``done`` ticks started at wall ``start``: paced, each tick's
+        lateness against its own deadline (the first's is ``deadline``, then ``period``
+        apart); and the interval since the last run, shared by that run's ticks."""
+        if deadline is not None:
+            for j in range(done):
+                late = start - (deadline + j * period)
+                self.late.append(late)
+                if late > period:
+                    self.overruns += 1
+        if self.last_start is not None:
+            share = (start - self.last_start) / self.last_done
+            if self.last_done == 1:
+                self.periods.append(share)
+            else:
+                self.periods.extend([share] * self.last_done)
+        self.last_start, self.last_done = start, done
 
     def summary(self, sim_now: float) -> dict[str, float]:
         wall = max(time.monotonic() - self.wall0, 1e-9)
@@ -122,7 +142,7 @@ class Server:
         stats = self.stats
         stats.reset(fc.t)
         next_report = wall0 + 1.0
-        last_start, last_done = None, 1
+        stats.last_start = None
         last_t = fc.t
         while self.running and (n_end is None or fc.tick - tick0 < n_end):
             if fc.boots != boots:  # rebooted: the clock restarts at 0, maybe with a new step
@@ -133,7 +153,7 @@ class Server:
                 tick0 = fc.tick - round(done_s / dt)
                 wall0 = time.monotonic() - done_s / self.speedup
                 n_end = None if duration is None else round(duration / dt)
-                last_start = None
+                stats.last_start = None
             if paced:
                 deadline = wall0 + (fc.tick - tick0) * period
                 now = time.monotonic()
@@ -158,7 +178,7 @@ class Server:
                     deadline = wall0 + k * period
                     if start < deadline:
                         break
-                    limit = min(limit, int((start - wall0) / period) - k + 1)
+                    limit = min(limit, ticks_due(start, wall0, period, k))
                 if n_end is not None:
                     limit = min(limit, n_end - k)
                 actions = self.scheduled.pop(fc.tick, None)
@@ -171,15 +191,7 @@ class Server:
                         limit = min(limit, min(later) - fc.tick)
                 done = vehicle.advance(max(limit, 1))
                 ran += done
-                if paced:
-                    for j in range(done):  # each tick against its own deadline
-                        late = start - (deadline + j * period)
-                        stats.late.append(late)
-                        if late > period:
-                            stats.overruns += 1
-                if last_start is not None:  # the last run's ticks shared its interval
-                    stats.periods.extend([(start - last_start) / last_done] * last_done)
-                last_start, last_done = start, done
+                stats.ran(start, done, deadline if paced else None, period)
                 last_t = fc.t
             now = time.monotonic()
             stats.busy_s += now - busy0
@@ -195,6 +207,11 @@ class Server:
                 if every_second is not None:
                     every_second(vehicle, summary)
                 stats.reset(vehicle.fc.t)
+
+
+def ticks_due(now: float, wall0: float, period: float, k: int) -> int:
+    """How many ticks from tick ``k`` have their deadline (``wall0 + i·period``) by ``now``."""
+    return int((now - wall0) / period) - k + 1
 
 
 def boot(vehicles: list[MavlinkVehicle], running: Callable[[], bool]) -> None:

@@ -3,8 +3,9 @@
 FENCE_ENABLE turns it on; FENCE_TYPE's bits choose what counts: 1 the ceiling FENCE_ALT_MAX
 above home, 2 the circle FENCE_RADIUS around home, 4 the fence list's shapes (inclusion
 polygons and circles the vehicle must stay inside, exclusion ones it must stay out of). A
-breach runs FENCE_ACTION (``flight.FENCE_ACTIONS``); a GUIDED target less than FENCE_MARGIN
-inside the fence is refused, and so is arming outside it. As ArduCopter's AC_Fence.
+breach runs FENCE_ACTION once (``failsafe.Failsafes.check_fence``); a GUIDED target less
+than FENCE_MARGIN inside the fence is refused, and so is arming outside it. As ArduCopter's
+AC_Fence.
 """
 
 from __future__ import annotations
@@ -106,6 +107,44 @@ class Fence:
                 if math.hypot(x - cx, y - cy) < r + margin:
                     return "inside an exclusion circle"
         return None
+
+    def breaches(self, state, home, p) -> tuple[int, float, float, float]:
+        """(FENCE_TYPE bits breached, the largest distance beyond a breached fence [m], the
+        height above home [m], the distance from home [m]) at the position in ``state``.
+        The list's shapes all count as POLYGON, as in AC_Fence."""
+        kinds_on = p["FENCE_TYPE"]
+        x, y = state[0], state[1]
+        height = state[2] - home[2]
+        radius = math.hypot(x - home[0], y - home[1])
+        kinds, beyond = 0, 0.0
+        if kinds_on & ALT_MAX and height >= p["FENCE_ALT_MAX"]:
+            kinds, beyond = kinds | ALT_MAX, max(beyond, height - p["FENCE_ALT_MAX"])
+        if kinds_on & CIRCLE and radius >= p["FENCE_RADIUS"]:
+            kinds, beyond = kinds | CIRCLE, max(beyond, radius - p["FENCE_RADIUS"])
+        if kinds_on & POLYGON:
+            for poly in self.inclusion:
+                if not _inside_polygon(x, y, poly):
+                    kinds, beyond = kinds | POLYGON, max(beyond, _edge_distance(x, y, poly))
+            for poly in self.exclusion:
+                if _inside_polygon(x, y, poly):
+                    kinds, beyond = kinds | POLYGON, max(beyond, _edge_distance(x, y, poly))
+            for cx, cy, r in self.circles_in:
+                d = math.hypot(x - cx, y - cy)
+                if d > r:
+                    kinds, beyond = kinds | POLYGON, max(beyond, d - r)
+            for cx, cy, r in self.circles_out:
+                d = math.hypot(x - cx, y - cy)
+                if d < r:
+                    kinds, beyond = kinds | POLYGON, max(beyond, r - d)
+        return kinds, beyond, height, radius
+
+    def safe_ceiling(self, home, p) -> float | None:
+        """The highest an automatic climb may go [m, z of the world]: FENCE_ALT_MAX less
+        FENCE_MARGIN above home when the ceiling is on, else None (AC_Fence's
+        get_safe_alt_max, which RTL keeps below)."""
+        if not (self.enabled(p) and p["FENCE_TYPE"] & ALT_MAX):
+            return None
+        return home[2] + p["FENCE_ALT_MAX"] - p["FENCE_MARGIN"]
 
     def refuses(self, target, home, p) -> str | None:
         """Why a GUIDED target is refused (closer than FENCE_MARGIN to the fence), or None."""

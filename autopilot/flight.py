@@ -8,10 +8,9 @@ vehicle booted), z up; ``home`` is where RTL returns to, the origin unless moved
 Each request returns ``(ok, reason)``. Events a pilot should see are queued in ``events`` as
 ``(severity, text)`` for the MAVLink side to send as STATUSTEXT.
 
-Failsafes, as ArduCopter's: the ground station lost (FS_GCS_ENABLE), the pilot's input lost
-(FS_THR_ENABLE), the battery low or critical (BATT_FS_LOW_ACT, BATT_FS_CRT_ACT), a fence
-breached (FENCE_ACTION); FS_OPTIONS says when a mode carries on. Deciding that a ground
-station or a pilot is gone belongs to the link side, which knows both clocks; this acts.
+Whether the vehicle is flying is the land detector's (``land_detector.py``), in every mode;
+the failsafes are events with a flag each (``failsafe.py``). Deciding that a ground station
+or a pilot is gone belongs to the link side, which knows both clocks; this acts.
 """
 
 from __future__ import annotations
@@ -22,9 +21,11 @@ from collections import deque
 from dataclasses import dataclass
 
 from quad_sitl.autopilot.cascade import XY, Yaw, Z
+from quad_sitl.autopilot.failsafe import Failsafes
 from quad_sitl.autopilot.fence import Fence
+from quad_sitl.autopilot.land_detector import LandDetector
 from quad_sitl.autopilot.mission import Mission
-from quad_sitl.autopilot.mode import LAND_DETECT_S, FlightMode, Mode
+from quad_sitl.autopilot.mode import FlightMode, Mode
 from quad_sitl.autopilot.mode_alt_hold import AltHold
 from quad_sitl.autopilot.mode_auto import Auto
 from quad_sitl.autopilot.mode_brake import Brake
@@ -51,11 +52,7 @@ BOOT_MODE = Mode.LOITER
 MODES: dict[Mode, type[FlightMode]] = {
     m.mode: m for m in (Stabilize, AltHold, Auto, Guided, Loiter, Rtl, Land, PosHold, Brake)
 }
-# FS_GCS_ENABLE, FS_THR_ENABLE and FENCE_ACTION to the mode they switch to (SmartRTL and
-# DO_LAND_START are not here: their RTL or Land stands in, as ArduCopter falls back).
-FS_ACTIONS = {1: Mode.RTL, 3: Mode.RTL, 4: Mode.LAND, 5: Mode.LAND, 6: Mode.RTL, 7: Mode.BRAKE}
-BATT_ACTIONS = {1: Mode.LAND, 2: Mode.RTL, 3: Mode.RTL, 4: Mode.LAND}
-FENCE_ACTIONS = {1: Mode.RTL, 2: Mode.LAND, 3: Mode.RTL, 4: Mode.BRAKE, 5: Mode.LAND}
+THROTTLE_ZERO = 0.03  # of the stick: at or below this the throttle is at zero (RC3_DZ 30 of 1000)
 
 
 class LandedState(enum.Enum):
@@ -104,10 +101,10 @@ class FlightController:
         return True, ""
 
     def _boot(self) -> None:
-        self.flying = False  # a takeoff was commanded and no landing has completed since
-        self.failsafe: str | None = None  # the failsafe acting now ("gcs", "radio", ...)
-        self._ground_since: float | None = None  # s, on the ground while armed since
-        self._battery_fs = 0  # 0 none, 1 low, 2 critical: what has already been acted on
+        self.land = LandDetector()  # landed or flying, in every mode
+        self.failsafes = Failsafes(self)  # a flag per failsafe, and its events
+        self._disarm_since: float | None = None  # s, landed with the throttle at zero since
+        self.last_disarm = ""  # why the last disarm came, for tests and logs
         self._battery_below_since: dict[int, float] = {}
         self._takeoff_alt: float | None = None  # m, climbing to it after a takeoff
         self._pilot_slot: int | None = None  # FLTMODEn the mode switch was last at
@@ -158,6 +155,19 @@ class FlightController:
         return self.sim.armed
 
     @property
+    def flying(self) -> bool:
+        """Armed and not landed: a takeoff has started and the land detector has not seen a
+        landing since."""
+        return self.sim.armed and not self.land.land_complete
+
+    @property
+    def throttle_zero(self) -> bool:
+        """The pilot's throttle at zero, or no pilot (ArduCopter's throttle_zero, with a
+        receiver at rest)."""
+        s = self.sticks
+        return s is None or s.throttle <= THROTTLE_ZERO
+
+    @property
     def state(self) -> tuple[float, ...]:
         return self.sim.state
 
@@ -177,7 +187,7 @@ class FlightController:
 
     @property
     def landed_state(self) -> LandedState:
-        if not self.armed or not self.flying:
+        if not self.flying:
             return LandedState.ON_GROUND
         if self._mode.landing_now:
             return LandedState.LANDING
@@ -202,7 +212,8 @@ class FlightController:
             armed=self.armed,
             flying=self.flying,
             landed_state=self.landed_state,
-            failsafe=self.failsafe is not None,
+            failsafe=self.failsafes.any,
+            battery_stage=self.failsafes.battery,
             target_phi=tg.phi_r,
             target_theta=tg.theta_r,
             target_psi=tg.psi_r,
@@ -255,19 +266,16 @@ class FlightController:
         acc = self.params["POS_ACC_MAX"] if acc is None else acc
         return ShaperLimits(speed, speed, acc)
 
-    def landed_on_ground_for(self) -> float:
-        """Seconds the armed vehicle has been on the ground (0 if not)."""
-        return 0.0 if self._ground_since is None else self.t - self._ground_since
-
-    def land_complete(self) -> None:
-        """A landing has touched down: disarm (LAND, RTL and AUTO's NAV_LAND end so)."""
-        self._disarm("Landed, disarming")
+    def takeoff_started(self) -> None:
+        """A mode has started a takeoff: the vehicle is flying (the land detector only ever
+        declares a landing)."""
+        self.land.takeoff()
 
     def climbing_to(self, altitude: float | None) -> None:
         """A takeoff's climb to ``altitude`` [m] starts (None: done)."""
         self._takeoff_alt = altitude
         if altitude is not None:
-            self.flying = True
+            self.takeoff_started()
 
     # --- requests -------------------------------------------------------------------------
 
@@ -277,6 +285,10 @@ class FlightController:
         if self.params["ARMING_CHECK"] == 0:
             return []
         out = []
+        if self.failsafes.gcs:
+            out.append("PreArm: GCS failsafe on")
+        if self.failsafes.radio:
+            out.append("PreArm: Radio failsafe on")
         if self._battery_level() >= 2:
             out.append("PreArm: Battery critical")
         if self.fence.enabled(self.params) and self.fence.breached(
@@ -299,14 +311,13 @@ class FlightController:
             if not self.on_ground:
                 return False, "Arm: vehicle is not on the ground"
         self.sim.armed = True
-        self.flying = not self.on_ground
-        self._ground_since = self.t if self.on_ground else None
+        self.land.reset(landed=self.on_ground)
+        self._disarm_since = None
         if self.flying:
             self.hold_position()
         else:
             self.idle()
-        self.failsafe = None
-        self.event("info", "Arming motors" + (" (forced)" if force else ""))
+        self.event("info", "Arming motors")
         return True, ""
 
     def disarm(self, force: bool = False) -> tuple[bool, str]:
@@ -314,16 +325,27 @@ class FlightController:
             return True, "already disarmed"
         if not force and not self.on_ground:
             return False, "Disarm: vehicle is flying (use force to stop the motors)"
-        self._disarm("Disarming motors" + (" (forced)" if force else ""))
+        self._disarm()
         return True, ""
 
-    def _disarm(self, text: str) -> None:
+    def disarm_landed(self) -> None:
+        """A landing mode has touched down (the land detector): disarm."""
+        self.disarm_by("landed")
+
+    def disarm_by(self, reason: str) -> None:
+        """A failsafe or the fence disarms (``reason`` kept in ``last_disarm``; ArduCopter
+        says only "Disarming motors")."""
+        if self.armed:
+            self.last_disarm = reason
+            self._disarm()
+
+    def _disarm(self) -> None:
         self.sim.armed = False
-        self.flying = False
+        self.land.reset(landed=True)
         self._takeoff_alt = None
-        self._ground_since = None
+        self._disarm_since = None
         self.idle()
-        self.event("info", text)
+        self.event("info", "Disarming motors")
 
     def set_mode(self, mode: Mode, reason: str = "") -> tuple[bool, str]:
         """Switch to ``mode``; the new mode may refuse (AUTO without a mission)."""
@@ -340,6 +362,7 @@ class FlightController:
             return False, refusal
         previous.exit()
         self._takeoff_alt = None
+        self.failsafes.mode_changed()
         self.event("info", f"Mode {mode.name}" + (f" ({reason})" if reason else "") +
                     f" (was {previous.mode.name})")  # fmt: skip
         return True, ""
@@ -359,56 +382,21 @@ class FlightController:
         """GUIDED attitude reference [rad]: horizontal loop released, altitude held."""
         return self.guided.set_attitude(phi, theta, psi)
 
-    # --- failsafes ------------------------------------------------------------------------
+    # --- failsafes (failsafe.py acts; these are what the link side calls) ------------------
 
-    def gcs_lost(self) -> bool:
-        """The ground station is gone: FS_GCS_ENABLE's action if flying, once per loss.
-        Returns whether it acted."""
-        p = self.params
-        action = FS_ACTIONS.get(p["FS_GCS_ENABLE"])
-        if action is None or not (self.armed and self.flying) or self.failsafe == "gcs":
-            return False
-        options = p["FS_OPTIONS"]
-        if (options & 16 and self._mode.pilot) or (options & 2 and self.mode is Mode.AUTO):
-            self.event("warning", "GCS failsafe: continuing in " + self.mode.name)
-            return False
-        return self._failsafe("gcs", action, "GCS Failsafe")
+    def gcs_lost(self) -> None:
+        """The ground station is gone (FS_GCS_TIMEOUT without its heartbeat)."""
+        self.failsafes.set_gcs(True)
 
     def gcs_regained(self) -> None:
-        if self.failsafe == "gcs":
-            self.failsafe = None
-            self.event("info", "GCS Failsafe Cleared")
+        self.failsafes.set_gcs(False)
 
-    def pilot_lost(self) -> bool:
-        """The pilot's input stopped (RC_FS_TIMEOUT) or its throttle fell below FS_THR_VALUE:
-        FS_THR_ENABLE's action if flying a mode the pilot flies, once per loss."""
-        p = self.params
-        action = FS_ACTIONS.get(p["FS_THR_ENABLE"])
-        if action is None or not (self.armed and self.flying) or self.failsafe == "radio":
-            return False
-        options = p["FS_OPTIONS"]
-        if (options & 1 and self.mode is Mode.AUTO) or (options & 4 and self.mode is Mode.GUIDED):
-            return False
-        if not self._mode.pilot and self.mode not in (Mode.AUTO, Mode.GUIDED):
-            return False
-        return self._failsafe("radio", action, "Radio Failsafe")
+    def pilot_lost(self) -> None:
+        """The pilot's input stopped (RC_FS_TIMEOUT) or its throttle fell below FS_THR_VALUE."""
+        self.failsafes.set_radio(True)
 
     def pilot_regained(self) -> None:
-        if self.failsafe == "radio":
-            self.failsafe = None
-            self.event("info", "Radio Failsafe Cleared")
-
-    def _failsafe(self, kind: str, action: Mode, what: str) -> bool:
-        options = self.params["FS_OPTIONS"]
-        if options & 8 and self._mode.landing_now:
-            self.event("warning", f"{what}: continuing to land")
-            return False
-        if self.mode is action or (self.mode is Mode.LAND and action is Mode.RTL):
-            return False  # already doing it, or doing more (landing)
-        self.failsafe = kind
-        self.event("critical", f"{what}: switching to {action.name}")
-        self.set_mode(action, what)
-        return True
+        self.failsafes.set_radio(False)
 
     def _battery_remaining_pct(self) -> int:
         p = self.params
@@ -440,43 +428,8 @@ class FlightController:
         return level
 
     def _check_battery(self) -> None:
-        level = self._battery_level()
-        if level <= self._battery_fs:
-            return
-        self._battery_fs = level
-        p = self.params
-        if level == 1:
-            name, act = "low", p["BATT_FS_LOW_ACT"]
-        else:
-            name, act = "critical", p["BATT_FS_CRT_ACT"]
         b = self.sim.battery
-        text = f"Battery 1 is {name} {b.voltage:.2f}V used {1000 * b.used_ah:.0f} mAh"
-        self.event("critical", text)
-        if not (self.armed and self.flying):
-            return
-        if act == 5:
-            self.failsafe = "battery"
-            self._disarm("Battery failsafe: motors stopped (terminate)")
-            return
-        mode = BATT_ACTIONS.get(act)
-        if mode is not None and not (self.params["FS_OPTIONS"] & 8 and self._mode.landing_now):
-            self.failsafe = "battery"
-            self.set_mode(mode, "Battery Failsafe")
-
-    def _check_fence(self) -> None:
-        p = self.params
-        if not (self.fence.enabled(p) and self.armed and self.flying):
-            return
-        breach = self.fence.breached(self.state, self.home, p)
-        if breach is None or self.failsafe == "fence":
-            if breach is None and self.failsafe == "fence":
-                self.failsafe = None
-            return
-        self.event("critical", f"Fence breach: {breach}")
-        mode = FENCE_ACTIONS.get(p["FENCE_ACTION"])
-        if mode is not None and self.mode is not mode and self.mode is not Mode.LAND:
-            self.failsafe = "fence"
-            self.set_mode(mode, "Fence breach")
+        self.failsafes.set_battery(self._battery_level(), b.voltage, 1000.0 * b.used_ah)
 
     # --- the loop -------------------------------------------------------------------------
 
@@ -521,8 +474,9 @@ class FlightController:
         """Stop the motors and disarm; a non-finite state is put back on the ground at home."""
         if not all(math.isfinite(v) for v in self.state):
             self.sim.reset_state((0.0,) * 12)
-        self._disarm(f"Fault: {reason}; motors stopped, disarmed")
-        self.events[-1].severity = "critical"
+        self.event("critical", f"Fault: {reason}; motors stopped, disarmed")
+        self.last_disarm = f"fault: {reason}"
+        self._disarm()
 
     def _mode_switch(self) -> None:
         """The pilot's mode switch: a new position selects FLTMODE1..6."""
@@ -551,22 +505,47 @@ class FlightController:
         if fault:
             self._fault(fault)
             return
-        on_ground = self.on_ground
-        if on_ground:
-            if self._ground_since is None:
-                self._ground_since = self.t
-        else:
-            self._ground_since = None
+        self._detect_landing()
         x = self.state
         if self._takeoff_alt is not None and x[2] >= self._takeoff_alt - 0.5:
             self._takeoff_alt = None
-        self._check_fence()
-        self._mode.update(dt)
+        self.failsafes.check_fence()
         if not self.armed:
             return
-        # Disarm after DISARM_DELAY on the ground without flying (armed and left there, or
-        # landed in a mode that does not disarm by itself), as ArduCopter's auto-disarm.
+        self._mode.update(dt)
+        if self.armed:
+            self._auto_disarm()
+
+    def _detect_landing(self) -> None:
+        """The land detector's check; a landing it completes ends a landing mode with a
+        disarm (LAND, RTL's descent, AUTO's NAV_LAND), and in any other mode idles the motors
+        on the ground until the mode takes off again."""
+        sim = self.sim
+        tg, lim, af = sim.cascade.target, sim.cascade.limits, sim.cascade.airframe
+        x = self.state
+        landed = self.land.update(
+            MODE_PERIOD_TICKS * sim.plant.dt,
+            self.armed,
+            (x[6], x[7], x[8]),
+            tg.u_z,
+            lim.thrust_min * af.max_thrust,
+            af.max_thrust,
+            math.hypot(tg.phi_r, tg.theta_r),
+        )
+        if not landed:
+            return
+        self._takeoff_alt = None
+        self._mode.landed()
+
+    def _auto_disarm(self) -> None:
+        """DISARM_DELAY s landed with the throttle at zero: disarm (ArduCopter's
+        auto_disarm_check)."""
         delay = self.params["DISARM_DELAY"]
-        idle = not self.flying or self.landed_on_ground_for() > LAND_DETECT_S
-        if delay > 0 and on_ground and idle and self.landed_on_ground_for() >= delay:
-            self._disarm("Auto disarmed")
+        if delay <= 0 or not self.land.land_complete or not self.throttle_zero:
+            self._disarm_since = None
+            return
+        if self._disarm_since is None:
+            self._disarm_since = self.t
+        elif self.t - self._disarm_since >= delay:
+            self.last_disarm = "DISARM_DELAY"
+            self._disarm()

@@ -9,7 +9,8 @@ Contract:
 - ``enter()``: called on a switch to the mode; returns None, or why the mode refuses (AUTO
   without a mission), in which case the vehicle stays in its mode;
 - ``update(dt)``: called at the mode rate (50 Hz) with the seconds since the last call;
-- ``exit()``: called when another mode takes over.
+- ``exit()``: called when another mode takes over;
+- ``landed()``: called when the land detector completes a landing in the mode.
 
 Also here: the stick shaping the pilot's modes share, as ArduCopter does it.
 """
@@ -26,9 +27,6 @@ from quad_sitl.autopilot.shaping import ShaperLimits
 
 if TYPE_CHECKING:
     from quad_sitl.autopilot.flight import FlightController
-
-
-LAND_DETECT_S = 1.0  # s on the ground before a landing is complete (the land detector)
 
 
 class Mode(enum.IntEnum):
@@ -52,6 +50,7 @@ class FlightMode:
     pilot: ClassVar[bool] = False  # the pilot flies it with the sticks (radio failsafe)
     armable: ClassVar[bool] = True  # the vehicle may arm in it (ArduCopter's allows_arming)
     landing: ClassVar[bool] = False  # it is landing the vehicle (FS_OPTIONS' continue bit)
+    manual_throttle: ClassVar[bool] = False  # the throttle stick is the collective (STABILIZE)
 
     def __init__(self, fc: FlightController) -> None:
         self.fc = fc
@@ -71,6 +70,15 @@ class FlightMode:
 
     def exit(self) -> None:
         pass
+
+    def landed(self) -> None:
+        """The land detector has completed a landing: a mode that is landing disarms (as
+        ArduCopter's LAND, RTL and AUTO's NAV_LAND), any other idles the motors on the ground
+        until it takes off again."""
+        if self.landing_now:
+            self.fc.disarm_landed()
+        else:
+            self.fc.idle()
 
     @property
     def landing_now(self) -> bool:

@@ -350,6 +350,12 @@ class Auto(FlightMode):
         elif fc.armed:
             fc.disarm()
 
+    def landed(self) -> None:
+        landing = self.landing_now
+        super().landed()
+        if landing and not self.fc.armed and self._nav is not None:
+            self._nav_done()  # NAV_LAND or RTL: the command is complete
+
     # --- flying ----------------------------------------------------------------------------
 
     def update(self, dt: float) -> None:

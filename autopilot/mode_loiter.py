@@ -42,7 +42,7 @@ def pilot_takeoff(fc, s: Sticks) -> bool:
     else:
         ref.z_mode = Z.VELOCITY
         fc.climbing_to(None)
-        fc.flying = True
+        fc.takeoff_started()
     fc.event("info", "Takeoff by throttle")
     return True
 

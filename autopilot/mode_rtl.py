@@ -1,7 +1,8 @@
 """RTL (6): climb, return home (or to the nearest rally point), loiter, then land.
 
 As ArduCopter: climb to RTL_ALT above home, or RTL_CLIMB_MIN above where it is if that is
-higher (and stay higher if already above); fly back at RTL_SPEED (WPNAV_SPEED when 0) to the
+higher (and stay higher if already above), but below the fence's ceiling less FENCE_MARGIN
+when the ceiling is on; fly back at RTL_SPEED (WPNAV_SPEED when 0) to the
 rally point nearest the vehicle if the rally list has any, else home; loiter RTL_LOIT_TIME
 over it; then descend as LAND does, or to RTL_ALT_FINAL and hold there when that is set.
 """
@@ -41,11 +42,19 @@ class Rtl(FlightMode):
         p = fc.params
         x = fc.state
         home_z = fc.home[2]
-        climb = max(home_z + p["RTL_ALT"] / 100.0, x[2] + p["RTL_CLIMB_MIN"] / 100.0, x[2])
+        climb = max(home_z + p["RTL_ALT"] / 100.0, x[2] + p["RTL_CLIMB_MIN"] / 100.0)
         stop = fc.hold_position()
-        fc.ref.z = climb
         tx, ty, tz = fc.mission.rally_point_nearest(stop[0], stop[1], fc.home)
-        self._target = (tx, ty, max(climb, tz) if tz is not None else climb)
+        if tz is not None:
+            climb = max(climb, tz)
+        # Below the fence's ceiling less its margin, but never a descent (ModeRTL's
+        # compute_return_target): a return through the ceiling would breach it.
+        ceiling = fc.fence.safe_ceiling(fc.home, p)
+        if ceiling is not None:
+            climb = min(climb, ceiling)
+        climb = max(climb, x[2])
+        fc.ref.z = climb
+        self._target = (tx, ty, climb)
         self.phase = "climb"
         return None
 

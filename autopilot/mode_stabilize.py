@@ -24,6 +24,7 @@ THROTTLE_LIFT = 0.05  # of the stick: above this, armed on the ground, the vehic
 class Stabilize(FlightMode):
     mode = Mode.STABILIZE
     pilot = True
+    manual_throttle = True
 
     def enter(self) -> str | None:
         if not self.fc.flying:
@@ -40,7 +41,7 @@ class Stabilize(FlightMode):
         if not fc.flying:
             if s.throttle <= THROTTLE_LIFT:
                 return
-            fc.flying = True
+            fc.takeoff_started()
             fc.event("info", "Takeoff by throttle")
         ref.xy = XY.ATTITUDE
         ref.phi, ref.theta = lean_from_sticks(s, p)

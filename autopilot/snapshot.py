@@ -22,7 +22,8 @@ class Snapshot:
     armed: bool
     flying: bool  # a takeoff was commanded and no landing has completed since
     landed_state: object  # autopilot.flight.LandedState
-    failsafe: bool  # a failsafe action is running
+    failsafe: bool  # a radio, ground-station or battery failsafe is on (failsafe.Failsafes.any)
+    battery_stage: int  # 0 fine, 1 low, 2 critical: the battery failsafe's stage acted on
     target_phi: float  # rad, the attitude loop's references at the last position tick
     target_theta: float  # rad
     target_psi: float  # rad

@@ -92,6 +92,11 @@ MASK_POSITION_VELOCITY = 0x0DC0
 TARGET_MASKS = {"hold": MASK_POSITION, "takeoff": MASK_POSITION, "pos": MASK_POSITION,
                 "posvel": 0x0C00, "vel": 0x0C07, "accel": 0x0C3F}  # fmt: skip
 
+CHARGE_STATES = (  # the battery failsafe's stage, as ArduPilot's get_mavlink_charge_state
+    M.MAV_BATTERY_CHARGE_STATE_OK,
+    M.MAV_BATTERY_CHARGE_STATE_LOW,
+    M.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+)
 LANDED_STATES = {
     LandedState.ON_GROUND: M.MAV_LANDED_STATE_ON_GROUND,
     LandedState.TAKEOFF: M.MAV_LANDED_STATE_TAKEOFF,
@@ -196,7 +201,8 @@ class Telemetry:
 
     def battery_status(self):
         """The pack as ArduPilot reports it: voltages[0] the pack in mV, the other cells
-        unknown (65535), current in cA, consumed mAh and hJ, remaining %."""
+        unknown (65535), current in cA, consumed mAh and hJ, remaining %, and the charge state
+        from the battery failsafe's stage (OK, LOW, CRITICAL; UNDEFINED without a monitor)."""
         v = self.fc.snapshot()
         volt, current, remaining = self._battery_fields(v)
         consumed = round(v.battery_used_mah) if volt != 65535 else -1
@@ -211,6 +217,10 @@ class Telemetry:
             consumed,
             energy,
             remaining,
+            0,  # time remaining unknown
+            CHARGE_STATES[v.battery_stage]
+            if volt != 65535
+            else M.MAV_BATTERY_CHARGE_STATE_UNDEFINED,
         )
 
     def mission_current(self):
@@ -375,8 +385,10 @@ class Telemetry:
 
 
 def system_status(v) -> int:
-    """HEARTBEAT system_status, consistent with EXTENDED_SYS_STATE: STANDBY on the ground,
-    ACTIVE in the air, CRITICAL in the air under a failsafe."""
+    """HEARTBEAT system_status, as ArduCopter's: CRITICAL while a radio, ground-station or
+    battery failsafe is on (landed or not), else STANDBY landed and ACTIVE flying."""
+    if v.failsafe:
+        return M.MAV_STATE_CRITICAL
     if v.landed_state is LandedState.ON_GROUND:
         return M.MAV_STATE_STANDBY
-    return M.MAV_STATE_CRITICAL if v.failsafe else M.MAV_STATE_ACTIVE
+    return M.MAV_STATE_ACTIVE

@@ -158,12 +158,15 @@ class MavlinkVehicle:
         for link in self.links:
             self.send(link, msg)
 
-    def statustext(self, text: str, severity: str = "info", link=None) -> None:
+    def statustext(
+        self, text: str, severity: str = "info", link=None, repeat: bool = False
+    ) -> None:
         """Say ``text`` to the pilot; an identical text within a wall second is not repeated
-        (the pilot reads on the wall clock, whatever the speedup)."""
+        (the pilot reads on the wall clock, whatever the speedup), unless ``repeat``: the
+        flight controller's events (two battery stages both say "Battery Failsafe")."""
         now = self.wall_clock()
         last = self._last_text.get(text)
-        if last is not None and now - last < STATUSTEXT_REPEAT_S:
+        if not repeat and last is not None and now - last < STATUSTEXT_REPEAT_S:
             return
         self._last_text[text] = now
         if len(self._last_text) > 200:
@@ -233,7 +236,8 @@ class MavlinkVehicle:
         if fc.events:
             while fc.events:
                 e = fc.events.popleft()
-                self.statustext(e.text, e.severity)
+                # each is one event of the flight controller's, said once: never thinned
+                self.statustext(e.text, e.severity, repeat=True)
             self.state_changed()
         if fc.t >= self._next_due:
             self._stream()

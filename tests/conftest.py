@@ -13,6 +13,7 @@ from quad_sitl.mavlink_io.links import free_udp_port
 from quad_sitl.tools.child import cli_command
 
 ROOT = Path(__file__).resolve().parents[1]
+pytest_plugins = ["pytester"]  # tests/test_testing_api.py runs the plugin in a test session
 
 
 def run_cli(*args: str, timeout: float = 300, cwd: Path | None = None, env=None):

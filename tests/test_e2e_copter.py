@@ -120,7 +120,7 @@ def test_mavproxy_missions_fence_velocity_and_rc(vehicle, tmp_path):
         mp.wait(r"DO_SET_MISSION_CURRENT: ACCEPTED", 10)
         start = len(mp.lines)
         mp.send("mode auto")
-        mp.wait(r"Landed, disarming", 120)
+        mp.wait(r"Disarming motors", 120)
         mp.wait(r"Mission complete", 10)  # RTL is complete once landed
         reached = [int(m.group(1)) for _, line in mp.lines[start:]
                    if (m := re.search(r"Reached command #(\d+)", line))]  # fmt: skip

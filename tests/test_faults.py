@@ -59,7 +59,7 @@ def test_normal_landing_is_not_a_crash():
     h.command(21)
     msgs = h.run(6.0)
     assert not any("Fault" in t for t in h.texts(msgs))
-    assert any("Landed" in t for t in h.texts(msgs))
+    assert "Disarming motors" in h.texts(msgs) and h.fc.last_disarm == "landed"
 
 
 def test_reboot_restarts_landed_at_home_with_parameters_kept():

@@ -1,4 +1,5 @@
-"""Dependencies point one way: sitl <- autopilot <- mavlink_io <- tools (all under quad_sitl)."""
+"""Dependencies point one way: sitl <- autopilot <- mavlink_io <- tools <- testing (all under
+quad_sitl)."""
 
 import ast
 from pathlib import Path
@@ -7,9 +8,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = {
-    "sitl": {"autopilot", "mavlink_io", "tools"},
-    "autopilot": {"mavlink_io", "tools"},
-    "mavlink_io": {"tools"},
+    "sitl": {"autopilot", "mavlink_io", "tools", "testing"},
+    "autopilot": {"mavlink_io", "tools", "testing"},
+    "mavlink_io": {"tools", "testing"},
+    "tools": {"testing"},
 }
 
 

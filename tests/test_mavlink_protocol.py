@@ -341,7 +341,8 @@ def test_land_descends_and_disarms_on_the_ground():
     assert 1.0 < h.fc.state[2] < 3.5
     msgs = h.run(6.0)
     assert not h.fc.armed and h.fc.state[2] == 0.0
-    assert any("Landed" in t for t in h.texts(msgs))
+    assert "Disarming motors" in h.texts(msgs)  # ArduCopter's words
+    assert h.fc.last_disarm == "landed"  # by the land detector
 
 
 def test_rtl_climbs_returns_home_and_lands():

@@ -262,8 +262,8 @@ class Sitl:
         return msg.text
 
     def wait_ready(self, timeout: float = 120.0) -> None:
-        """Until the vehicle would arm: SYS_STATUS's pre-arm bit healthy and a 3D GPS fix
-        (ArduCopter's EKF takes about 40 simulated seconds)."""
+        """Until the vehicle would arm (set modes after this): SYS_STATUS's pre-arm bit healthy
+        and a 3D GPS fix."""
         bit = M.MAV_SYS_STATUS_PREARM_CHECK
 
         def ready():
@@ -502,8 +502,9 @@ def start_arducopter(
 ) -> ArduCopterSitl:
     """ArduCopter SITL from ``binary`` (or QUAD_SITL_ARDUCOPTER) in ``workdir`` (its eeprom.bin
     is written there), frame "+", home at CMAC, ArduPilot's copter defaults plus logging off
-    and ``params`` (FLTMODE_CH 0: no mode switch), sending to a free port on loopback. Its
-    instance number is drawn from the
+    and ``params``, sending to a free port on loopback. Set a mode only after ``wait_ready``:
+    ArduCopter sets its INITIAL_MODE at the end of its start-up, over any mode set before.
+    Its instance number is drawn from the
     port, so several run side by side."""
     exe = arducopter_binary(binary)
     if exe is None:
@@ -512,9 +513,7 @@ def start_arducopter(
     folder = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="ac-"))
     folder.mkdir(parents=True, exist_ok=True)
     port = free_udp_port()
-    # Logging off; no mode switch: the simulated receiver holds channel 5 at 1800, which
-    # would select FLTMODE6 (STABILIZE) over any mode a script sets.
-    base = {"LOG_BACKEND_TYPE": 0, "FLTMODE_CH": 0, **(params or {})}
+    base = {"LOG_BACKEND_TYPE": 0, **(params or {})}  # logging off
     pf = _params_file(folder, base)
     defaults = tree / "Tools/autotest/default_params/copter.parm"
     local = folder / "copter.parm"

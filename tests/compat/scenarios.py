@@ -120,6 +120,16 @@ def speed(v: Sitl) -> float:
     return math.hypot(lp.vx, lp.vy) if lp else 0.0
 
 
+def fly_far_mission(v: Sitl) -> None:
+    """In AUTO at 5 m, on the way to a waypoint 200 m north."""
+    wp, rel = 16, 3  # MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT
+    o, far = v.ned_to_global(0, 0), v.ned_to_global(200, 0)
+    v.wait_ready()
+    v.upload_mission([(wp, 0, 0, 0, 0, 0, *o, 0), (wp, rel, 0, 0, 0, 0, *far, 5)])
+    fly_up(v, 5.0)
+    v.set_mode("AUTO")
+
+
 def land_by_throttle(v: Sitl) -> None:
     fly_up(v, 5.0)
     v.rc(throttle=1500)
@@ -387,12 +397,7 @@ for _n in range(1, 8):
 @scenario("GCS lost in AUTO with FS_OPTIONS 2: the mission goes on",
           params={"FS_GCS_ENABLE": 1, **GCS_FAST, "FS_OPTIONS": 2})  # fmt: skip
 def gcs_option_auto(v):
-    wp, rel = 16, 3
-    o, far = v.ned_to_global(0, 0), v.ned_to_global(200, 0)
-    v.wait_ready()
-    v.upload_mission([(wp, 0, 0, 0, 0, 0, *o, 0), (wp, rel, 0, 0, 0, 0, *far, 5)])
-    fly_up(v, 5.0)
-    v.set_mode("AUTO")
+    fly_far_mission(v)
     start = len(v.texts)
     lose_gcs(v)
     v.wait_text("GCS Failsafe", timeout=60, since=start)
@@ -434,6 +439,11 @@ def radio_loss_in_air(v):
 def radio_option_guided(v):
     fly_up(v, 5.0)
     v.rc(throttle=1500)
+    return _radio_lost_flying(v)
+
+
+def _radio_lost_flying(v) -> dict:
+    """The radio lost 2 s after the sticks came: the mode 3 s after its text, and the texts."""
     v.wait(2.0)
     start = len(v.texts)
     v.radio_lost()
@@ -445,19 +455,9 @@ def radio_option_guided(v):
 @scenario("Radio lost in AUTO with FS_OPTIONS 1: the mission goes on",
           params={"FS_OPTIONS": 1})  # fmt: skip
 def radio_option_auto(v):
-    wp, rel = 16, 3
-    o, far = v.ned_to_global(0, 0), v.ned_to_global(200, 0)
-    v.wait_ready()
-    v.upload_mission([(wp, 0, 0, 0, 0, 0, *o, 0), (wp, rel, 0, 0, 0, 0, *far, 5)])
-    fly_up(v, 5.0)
+    fly_far_mission(v)
     v.rc(throttle=1500)
-    v.set_mode("AUTO")
-    v.wait(2.0)
-    start = len(v.texts)
-    v.radio_lost()
-    v.wait_text("Radio Failsafe", timeout=20, since=start)
-    v.wait(3.0)
-    return {"mode": v.mode, "texts": failsafe_texts(v, start)}
+    return _radio_lost_flying(v)
 
 
 # --- fences --------------------------------------------------------------------------------------

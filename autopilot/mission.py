@@ -31,8 +31,8 @@ CAPACITY = {MISSION: 1000, FENCE: 200, RALLY: 50}  # items each list holds (READ
 GLOBAL_AMSL = {0, 5}  # GLOBAL, GLOBAL_INT: altitude above mean sea level
 GLOBAL_RELATIVE = {3, 6}  # GLOBAL_RELATIVE_ALT(_INT): altitude above home
 FRAME_MISSION = 2  # MAV_FRAME_MISSION: commands without a position
-LOCAL = {1}  # LOCAL_NED: x, y, z in metres from the origin
-FRAMES = GLOBAL_AMSL | GLOBAL_RELATIVE | {FRAME_MISSION} | LOCAL
+# What ArduPilot stores: a local frame (LOCAL_NED) is UNSUPPORTED_FRAME, as in its upload.
+FRAMES = GLOBAL_AMSL | GLOBAL_RELATIVE | {FRAME_MISSION}
 
 # MAV_CMD ids.
 NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME = 16, 17, 18, 19
@@ -60,8 +60,7 @@ NAN_YAW = {NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF}
 
 @dataclass(frozen=True)
 class Item:
-    """One mission, fence or rally item; x, y are degrees in a global frame, metres in
-    LOCAL_NED; z is metres."""
+    """One mission, fence or rally item; x, y are degrees (a global frame); z is metres."""
 
     command: int
     frame: int = 3
@@ -126,8 +125,6 @@ def local_position(
     """An item's position in NWU metres from the origin. Latitude and longitude both 0 mean
     "here" (``here``: the vehicle's x, y), as ArduPilot reads them; a relative altitude is
     above home."""
-    if item.frame in LOCAL:
-        return item.x, -item.y, -item.z  # LOCAL_NED
     if item.x == 0.0 and item.y == 0.0:
         x, y = here[0], here[1]
     else:

@@ -39,10 +39,14 @@ class ParamSpec:
     kind: type = float
     reboot: bool = False
     acts: bool = True
+    bits: int = 32  # an integer's width on the wire (ArduCopter's AP_Int8, AP_Int16, AP_Int32)
 
     def __post_init__(self) -> None:
         if self.kind is int and max(abs(self.minimum), abs(self.maximum)) > INT_ENCODABLE:
             raise ValueError(f"{self.name}: integer range beyond what PARAM_VALUE carries")
+        limit = 2 ** (self.bits - 1)
+        if self.kind is int and not (-limit <= self.minimum and self.maximum < limit):
+            raise ValueError(f"{self.name}: range beyond what an INT{self.bits} carries")
 
     def range_text(self) -> str:
         fmt = "{:d}" if self.kind is int else "{:g}"

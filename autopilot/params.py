@@ -14,11 +14,12 @@ import os
 import re
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import replace
 from pathlib import Path
 
 from quad_sitl.autopilot.param_spec import INT_ENCODABLE, ParamSpec, as_float32
 from quad_sitl.autopilot.param_spec import p as _p
-from quad_sitl.autopilot.params_copter import COPTER
+from quad_sitl.autopilot.params_copter import COPTER, INT8_NAMES, INT16_NAMES
 from quad_sitl.sitl.errors import InputError
 
 
@@ -188,7 +189,14 @@ _SETTINGS = [
     ),
 ]
 
-PARAMS: tuple[ParamSpec, ...] = tuple(_GAINS + _SETTINGS + COPTER)
+
+def _ardupilot_width(s: ParamSpec) -> ParamSpec:
+    """An integer ArduCopter declares narrower travels in its width."""
+    bits = 8 if s.name in INT8_NAMES else 16 if s.name in INT16_NAMES else 32
+    return replace(s, bits=bits) if s.kind is int and bits != s.bits else s
+
+
+PARAMS: tuple[ParamSpec, ...] = tuple(map(_ardupilot_width, _GAINS + _SETTINGS + COPTER))
 GAIN_NAMES: tuple[str, ...] = tuple(p.name for p in _GAINS)
 SPECS: Mapping[str, ParamSpec] = {p.name: p for p in PARAMS}
 DISTURBANCE_KINDS = ("none", "step", "sine", "random")

@@ -61,13 +61,21 @@ def on_set_mode(vehicle, link, msg) -> None:
     _ack(vehicle, link, msg, M.MAVLINK_MSG_ID_SET_MODE, result, text)
 
 
+def same_params(a, b) -> bool:
+    """The same parameters, NaN matching NaN: MAVSDK and QGroundControl send "no value" as
+    NaN (a takeoff's yaw), and a retry of such a command is the same command."""
+    return len(a) == len(b) and all(
+        x == y or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b, strict=True)
+    )
+
+
 def _run(vehicle, link, msg, cmd: Command) -> None:
     now = vehicle.wall_clock()
     cached = vehicle.command_cache.get(cmd.key)
     if (
         cached is not None
         and cmd.confirmation > 0
-        and cached[0] == tuple(cmd.p)
+        and same_params(cached[0], cmd.p)
         and now - cached[2] < REPEAT_WINDOW_S
     ):
         _ack(vehicle, link, msg, cmd.command, cached[1], None)
@@ -314,7 +322,9 @@ def _set_home(vehicle, link, cmd):
             return DENIED, "Set home: latitude, longitude and altitude must be valid numbers"
         if lat == 0.0 and lon == 0.0:
             return DENIED, "Set home: latitude 0, longitude 0 is not a home"
-        if cmd.frame in GLOBAL_FRAMES_RELATIVE:
+        # COMMAND_LONG's altitude is AMSL (ArduPilot reads DO_SET_HOME in MAV_FRAME_GLOBAL);
+        # COMMAND_INT's is in the frame it names.
+        if cmd.is_int and cmd.frame in GLOBAL_FRAMES_RELATIVE:
             alt += vehicle.home.alt + fc.home[2]
         fc.home = vehicle.home.to_local(lat, lon, alt)
     vehicle.send(link, vehicle.telemetry.home_position())

@@ -56,7 +56,6 @@ NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
 REREQUEST_S = 1.0  # wall s without the item asked for: ask again
 TIMEOUT_S = 8.0  # s after the last item, in both clocks: the upload is abandoned
 GLOBAL_FRAMES = GLOBAL_AMSL | GLOBAL_RELATIVE
-LOCAL_INT_SCALE = 1e4  # MISSION_ITEM_INT carries local x, y in metres * 1e4
 FIELD_ACK = {
     "command": M.MAV_MISSION_UNSUPPORTED,
     "frame": M.MAV_MISSION_UNSUPPORTED_FRAME,
@@ -384,14 +383,11 @@ class MissionProtocol:
 
 
 def item_from_message(msg, as_int: bool) -> Item:
-    """The item a MISSION_ITEM or MISSION_ITEM_INT carries, x and y in degrees (global frames)
-    or metres (local), as the item record keeps them."""
+    """The item a MISSION_ITEM or MISSION_ITEM_INT carries, x and y in degrees in the global
+    frames, as the item record keeps them (another frame is refused by ``check``)."""
     x, y = float(msg.x), float(msg.y)
-    if as_int:
-        if msg.frame in GLOBAL_FRAMES:
-            x, y = msg.x * 1e-7, msg.y * 1e-7
-        elif msg.frame == M.MAV_FRAME_LOCAL_NED:
-            x, y = msg.x / LOCAL_INT_SCALE, msg.y / LOCAL_INT_SCALE
+    if as_int and msg.frame in GLOBAL_FRAMES:
+        x, y = msg.x * 1e-7, msg.y * 1e-7
     return Item(msg.command, msg.frame, msg.param1, msg.param2, msg.param3, msg.param4, x, y,
                 float(msg.z), msg.autocontinue)  # fmt: skip
 
@@ -403,8 +399,6 @@ def item_message(mav, request, seq: int, it: Item, current: int, kind: int, as_i
     if as_int:
         if it.frame in GLOBAL_FRAMES:
             x, y = round(it.x * 1e7), round(it.y * 1e7)
-        elif it.frame == M.MAV_FRAME_LOCAL_NED:
-            x, y = round(it.x * LOCAL_INT_SCALE), round(it.y * LOCAL_INT_SCALE)
         else:
             x, y = round(it.x), round(it.y)
         encode = mav.mission_item_int_encode

@@ -6,8 +6,9 @@
   tick, is saved (atomically) before it is acknowledged, and is echoed with PARAM_VALUE to
   every link. A refused set is answered with the unchanged value and a STATUSTEXT saying why.
 
-Floats travel as REAL32, integers as INT32 with the value cast to float (ArduPilot's
-encoding, advertised as PARAM_ENCODE_C_CAST).
+Floats travel as REAL32, integers as INT8, INT16 or INT32 as ArduCopter declares each
+(``ParamSpec.bits``), with the value cast to float (ArduPilot's encoding, advertised as
+PARAM_ENCODE_C_CAST).
 """
 
 from __future__ import annotations
@@ -32,10 +33,14 @@ NAMES = tuple(p.name for p in PARAMS)
 INDEX = {name: i for i, name in enumerate(NAMES)}
 
 
+INT_TYPES = {8: mavlink.MAV_PARAM_TYPE_INT8, 16: mavlink.MAV_PARAM_TYPE_INT16,
+             32: mavlink.MAV_PARAM_TYPE_INT32}  # fmt: skip
+
+
 def wire_type(name: str) -> int:
-    return (
-        mavlink.MAV_PARAM_TYPE_INT32 if SPECS[name].kind is int else mavlink.MAV_PARAM_TYPE_REAL32
-    )
+    """REAL32, or the integer's width as ArduCopter sends it (INT8, INT16, INT32)."""
+    spec = SPECS[name]
+    return INT_TYPES[spec.bits] if spec.kind is int else mavlink.MAV_PARAM_TYPE_REAL32
 
 
 def decode_id(param_id: str | bytes) -> str:

@@ -195,8 +195,14 @@ def test_param_request_list_sends_all_with_count_and_index():
     by_name = {v.param_id: v for v in values}
     assert by_name["POS_X_KP"].param_value == 13.0
     assert by_name["POS_X_KP"].param_type == M.MAV_PARAM_TYPE_REAL32
-    assert by_name["SIM_RATE_HZ"].param_type == M.MAV_PARAM_TYPE_INT32
+    assert by_name["SIM_RATE_HZ"].param_type == M.MAV_PARAM_TYPE_INT16  # as ArduPilot SITL's
     assert by_name["SIM_RATE_HZ"].param_value == 1000.0  # C-cast encoding
+    # issue 25, item 10: ArduCopter's widths, as its SITL sends them (INT32 for all before)
+    assert by_name["FS_GCS_ENABLE"].param_type == M.MAV_PARAM_TYPE_INT8
+    assert by_name["DISARM_DELAY"].param_type == M.MAV_PARAM_TYPE_INT8
+    assert by_name["LAND_SPEED"].param_type == M.MAV_PARAM_TYPE_INT16
+    assert by_name["RTL_ALT"].param_type == M.MAV_PARAM_TYPE_INT32
+    assert by_name["DIST_SEED"].param_type == M.MAV_PARAM_TYPE_INT32  # the project's own
 
 
 def test_param_request_read_by_name_and_index():
@@ -312,6 +318,17 @@ def test_takeoff_needs_guided_and_armed_and_repeat_is_idempotent():
     msgs = h.run(6.0)
     lp = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"][-1]
     assert lp.z == pytest.approx(-5.0, abs=0.05)
+
+
+def test_a_retry_with_a_nan_parameter_is_the_same_command():
+    """Issue 25, item 6: MAVSDK and QGroundControl send a takeoff's yaw as NaN; their retry
+    (confirmation 1) was compared with ==, NaN != NaN, and run again: "already flying"."""
+    h = Harness()
+    h.command(176, 1, 4)
+    h.command(400, 1)
+    assert h.command(22, 0, 0, 0, math.nan, 0, 0, 5.0)[0].result == ACCEPTED
+    assert h.command(22, 0, 0, 0, math.nan, 0, 0, 5.0, confirmation=1)[0].result == ACCEPTED
+    assert h.command(22, 0, 0, 0, math.nan, 0, 0, 6.0, confirmation=1)[0].result == FAILED
 
 
 def test_modes_by_command_and_by_set_mode_message():
@@ -655,3 +672,18 @@ def test_a_defect_in_a_handler_is_said_and_the_vehicle_flies_on(monkeypatch):
     h.run(1.0)
     assert h.fc.armed and abs(h.fc.state[2] - 5.0) < 0.1  # still flying, still serving
     assert h.command(176, 1, 5)[0].result == M.MAV_RESULT_ACCEPTED
+
+
+def test_do_set_home_by_command_long_reads_its_altitude_as_amsl():
+    """Issue 25, item 1: COMMAND_LONG's DO_SET_HOME altitude was read as relative, so home at
+    the vehicle's own AMSL altitude (584 m) went 584 m above the origin."""
+    h = Harness()
+    home = h.vehicle.home
+    lat, lon, alt = home.geodetic(10.0, 0.0, 0.0)  # 10 m north, on the ground (AMSL 584 m)
+    assert h.command(179, 0, 0, 0, 0, lat, lon, alt)[0].result == ACCEPTED
+    assert h.fc.home[0] == pytest.approx(10.0, abs=0.5)  # float32 params: 0.2 m in latitude
+    assert h.fc.home[2] == pytest.approx(0.0, abs=0.01)
+    # COMMAND_INT in GLOBAL_RELATIVE_ALT: 5 m above the home it replaces
+    h.command_int(179, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, x=round(lat * 1e7),
+                  y=round(lon * 1e7), z=5.0)  # fmt: skip
+    assert h.fc.home[2] == pytest.approx(5.0, abs=0.01)

@@ -192,6 +192,8 @@ BAD_ITEMS = [
     (Item(16, REL, 0, 0, 0, 0, HOME.lat, HOME.lon, math.inf), M.MAV_MISSION_INVALID_PARAM7),
     (Item(9999, REL, 0, 0, 0, 0, HOME.lat, HOME.lon, 5), M.MAV_MISSION_UNSUPPORTED),
     (Item(16, 10, 0, 0, 0, 0, HOME.lat, HOME.lon, 5), M.MAV_MISSION_UNSUPPORTED_FRAME),
+    # issue 25, item 5: LOCAL_NED was stored; ArduPilot's upload refuses it
+    (Item(16, M.MAV_FRAME_LOCAL_NED, x=10.0, y=5.0, z=-5.0), M.MAV_MISSION_UNSUPPORTED_FRAME),
 ]
 
 

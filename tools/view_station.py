@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M  # noqa: N812 (pymavlink's
 from quad_sitl.autopilot.metrics import step_metrics
 from quad_sitl.autopilot.params import GAIN_NAMES, SPECS
 from quad_sitl.mavlink_io import frames
+from quad_sitl.mavlink_io.params_proto import wire_type
 from quad_sitl.sitl.errors import InputError
 
 GCS_SYSID, GCS_COMPID = 255, 190
@@ -431,7 +432,7 @@ class Station:
             name = req.get("name")
             value = check_setting(str(name), req.get("value"))
             self._need_vehicle()
-            ptype = M.MAV_PARAM_TYPE_INT32 if SPECS[name].kind is int else M.MAV_PARAM_TYPE_REAL32
+            ptype = wire_type(name)
             self._pending_set[name] = PendingSet(value, self.clock())
             self.conn.mav.param_set_send(*self.target, name.encode(), value, ptype)
             return f"PARAM_SET {name} {value:g}"

@@ -17,6 +17,7 @@ from quad_sitl.autopilot.mission import (
     FENCE_CIRCLE_INCLUSION,
     FENCE_POLYGON_EXCLUSION,
     FENCE_POLYGON_INCLUSION,
+    FENCE_RETURN_POINT,
     Item,
 )
 from quad_sitl.sitl.earth import Origin
@@ -48,6 +49,39 @@ def _edge_distance(x: float, y: float, poly: list[tuple[float, float]]) -> float
         s = 0.0 if L2 == 0 else min(max(((x - x1) * dx + (y - y1) * dy) / L2, 0.0), 1.0)
         best = min(best, math.hypot(x - (x1 + s * dx), y - (y1 + s * dy)))
     return best
+
+
+def fence_refusal(items: list[Item]) -> str | None:
+    """Why a fence list cannot be stored, in ArduPilot's words (AC_PolyFence_loader's
+    validation), or None: a polygon needs at least 3 vertices, each vertex carries the
+    polygon's count (param1) and is of its kind, a polygon's vertices all come before the next
+    shape, a circle's radius is positive, and there is at most one return point."""
+    expecting, left, count = None, 0, 0
+    return_points = 0
+    for it in items:
+        if it.command in (FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION):
+            n = int(it.param1)
+            if n < 3:
+                return f"Invalid vertex count ({n})"
+            if left == 0:
+                expecting, left, count = it.command, n, n
+            elif it.command != expecting:
+                return f"Received incorrect vertex type (want={expecting} got={it.command})"
+            elif n != count:
+                return f"Unexpected vertex count want={count} got={n}"
+            left -= 1
+        elif left:
+            return f"Received incorrect type (want={expecting} got={it.command})"
+        elif it.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):
+            if not it.param1 > 0.0:
+                return "Non-positive circle radius"
+        elif it.command == FENCE_RETURN_POINT:
+            return_points += 1
+            if return_points > 1:
+                return "Multiple return points"
+    if left:
+        return "Incorrect item count"
+    return None
 
 
 class Fence:

@@ -95,6 +95,7 @@ class Auto(FlightMode):
         self._phase = ""
         self._since = 0.0
         self._do_seq = 0  # next DO/CONDITION command after the nav one
+        self._jump_do: int | None = None  # a DO past a finished DO_JUMP, started with the nav
         self._condition: tuple[Item, float] | None = None
         self._speed_xy: float | None = None  # m/s, DO_CHANGE_SPEED's
         self._speed_up: float | None = None
@@ -170,13 +171,18 @@ class Auto(FlightMode):
 
     def _next_nav(self, seq: int, dry: bool = False) -> int | None:
         """The first navigation command from ``seq`` on, taking DO_JUMPs (and counting them,
-        unless ``dry``)."""
+        unless ``dry``). The first DO command found past a finished DO_JUMP is kept in
+        ``_jump_do``, to start with that navigation command, as ArduPilot's mission does
+        (``_run_do`` stops at a DO_JUMP, so nothing else would run it)."""
         m = self.fc.mission
         hops = 0
+        past_jump, first_do = False, None
         while 1 <= seq <= len(m.items) and hops < 10 * len(m.items) + 10:
             hops += 1
             it = m.item(seq)
             if it.command in NAV_COMMANDS:
+                if not dry and first_do is not None:
+                    self._jump_do = first_do
                 return seq
             if it.command == DO_JUMP:
                 repeats, done = int(it.param2), m.jumps.get(seq, 0)
@@ -185,6 +191,9 @@ class Auto(FlightMode):
                         m.jumps[seq] = done + 1
                     seq = int(it.param1)
                     continue
+                past_jump = True
+            elif past_jump and first_do is None:
+                first_do = seq
             seq += 1
         return None
 
@@ -226,6 +235,9 @@ class Auto(FlightMode):
             self._phase = "hold"
         else:  # waypoint, loiters
             self._go(local_position(it, fc.mission.origin, fc.home, x))
+        if self._jump_do is not None:
+            seq, self._jump_do = self._jump_do, None
+            self._start_do(m.item(seq), seq)
         self._run_do()
 
     def _leg_limits(self, u) -> ShaperLimits:
@@ -271,15 +283,17 @@ class Auto(FlightMode):
                 return
             seq = self._do_seq
             self._do_seq += 1
-            if it.command in (CONDITION_DELAY, CONDITION_DISTANCE, CONDITION_YAW):
-                self._condition = (it, fc.t)
-                if it.command == CONDITION_YAW:
-                    self._start_yaw(it)
-                self._check_condition()
-                if self._condition is not None:
-                    return
-                continue
-            self._do(it, seq)
+            self._start_do(it, seq)
+
+    def _start_do(self, it: Item, seq: int) -> None:
+        """One DO command, or a CONDITION that holds the ones after it back."""
+        if it.command in (CONDITION_DELAY, CONDITION_DISTANCE, CONDITION_YAW):
+            self._condition = (it, self.fc.t)
+            if it.command == CONDITION_YAW:
+                self._start_yaw(it)
+            self._check_condition()
+            return
+        self._do(it, seq)
 
     def _do(self, it: Item, seq: int) -> None:
         fc = self.fc
@@ -342,6 +356,7 @@ class Auto(FlightMode):
 
     def _finish(self) -> None:
         fc = self.fc
+        self._jump_do = None
         fc.mission.complete = True
         self._nav = None
         fc.event("info", "Mission complete")
@@ -486,6 +501,9 @@ class Auto(FlightMode):
             self._leg, self._target = leg, tuple(target)
             if self._roi is None and math.hypot(target[0] - start[0], target[1] - start[1]) > 2:
                 fc.ref.psi = math.atan2(target[1] - start[1], target[0] - start[0])
+            if self._jump_do is not None:
+                seq, self._jump_do = self._jump_do, None
+                self._start_do(fc.mission.item(seq), seq)
             self._run_do()
             return
         self._start(nxt)

@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from quad_sitl.autopilot.fence import fence_refusal
 from quad_sitl.autopilot.mission import (
     CAPACITY,
     FENCE,
@@ -219,8 +220,14 @@ class MissionProtocol:
             items[up.first - 1 : up.last] = up.items
         else:
             items = up.items[1:] if up.kind == MISSION else up.items
+        refusal = fence_refusal(items) if up.kind == FENCE else None
+        if refusal is not None:
+            # ArduPilot validates the shapes when the upload completes; the old fence stays.
+            self._ack_to(up.link, up.peer, M.MAV_MISSION_ERROR, up.kind)
+            self.vehicle.statustext(refusal, "warning", up.link)
+            return
         try:
-            self._store(up.kind, items, up.link)
+            self._store(up.kind, items, up.link, partial=up if up.partial else None)
         except OSError as exc:
             # Not stored, so not accepted: the previous list flies on and the client is told.
             self._ack_to(up.link, up.peer, M.MAV_MISSION_ERROR, up.kind)
@@ -231,9 +238,11 @@ class MissionProtocol:
         if up.kind == MISSION:
             self.vehicle.statustext("Flight plan received", "info", up.link)
 
-    def _store(self, kind: int, items: list[Item], link) -> None:
+    def _store(self, kind: int, items: list[Item], link, partial: Upload | None = None) -> None:
         """Save the list (when the vehicle has a state directory), then make it the one that
-        flies: a list is never in use before it is on disk."""
+        flies: a list is never in use before it is on disk. A partial write replaces its
+        items in place, as ArduPilot's: the place in the mission and the DO_JUMP counts stay,
+        and the command flying is restarted only if it was one of those replaced."""
         v = self.vehicle
         fc = v.fc
         if v.mission_files is not None:
@@ -241,6 +250,12 @@ class MissionProtocol:
             v.mission_files.save(kind, items, home)
         running = fc.mode is Mode.AUTO and fc.armed and kind == MISSION
         seq = fc.mission.current
+        if partial is not None:
+            fc.mission.write_partial(partial.first, partial.items)
+            if running and partial.first <= seq <= partial.last:
+                fc.auto.goto_item(seq)
+            v.mission_changed()
+            return
         fc.mission.replace(kind, items)
         if kind == FENCE:
             fc.fence.load(items, fc.mission.origin)

@@ -317,3 +317,71 @@ def test_a_pointer_moved_before_auto_is_where_the_mission_starts():
     h.command(176, 1, AUTO)
     _, msgs = _fly_recording(h, 20.0, until=lambda: h.fc.mission.current == 4)
     assert [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"] == [3]
+
+
+def test_a_do_command_after_a_finished_jump_is_run_with_the_next_nav_command():
+    """Issue 25, item 4: takeoff, three waypoints, DO_JUMP (once), CONDITION_YAW 90°, LAND:
+    the vehicle reached 1, 2, 3, 4, 2, 3, 4, 7 and never turned; ArduPilot starts the first
+    DO command past a finished jump with the next navigation command."""
+    h = Harness()
+    items = [
+        takeoff(5.0),  # 1
+        wp(10.0, 0.0, 5.0),  # 2
+        wp(10.0, 10.0, 5.0),  # 3
+        wp(0.0, 10.0, 5.0),  # 4
+        Item(177, 2, 2, 1),  # 5: DO_JUMP to 2, once
+        Item(115, 2, 90.0, 0.0, 0.0, 0.0),  # 6: CONDITION_YAW to 90° (east)
+        Item(21, REL),  # 7: LAND here
+    ]
+    assert _only(upload(h, items), "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    _armed_in_guided(h)
+    h.received()
+    assert h.command(M.MAV_CMD_MISSION_START)[0].result == M.MAV_RESULT_ACCEPTED
+    headings, reached = [], []
+    for _ in range(240):
+        msgs = h.run(0.5)
+        reached += [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"]
+        if h.fc.mode.value == 3 and h.fc.auto._nav_seq == 7:
+            headings.append(math.degrees(-h.fc.state[5]) % 360)  # NWU psi to a compass
+        if not h.fc.armed:
+            break
+    assert reached[:7] == [1, 2, 3, 4, 2, 3, 4]
+    assert headings and headings[-1] == pytest.approx(90.0, abs=3.0)
+
+
+def test_a_partial_write_keeps_the_jump_counters_and_the_place():
+    """Issue 25, item 2: MISSION_WRITE_PARTIAL_LIST reset the DO_JUMP counters, so a jump
+    meant to repeat once ran twice (1, 2, 3, 2, 3, 2, 3, 5). It replaces items in place."""
+    h = Harness()
+    items = [
+        takeoff(5.0),  # 1
+        wp(10.0, 0.0, 5.0),  # 2
+        wp(10.0, 10.0, 5.0),  # 3
+        Item(177, 2, 2, 1),  # 4: DO_JUMP to 2, once
+        Item(21, REL),  # 5: LAND
+    ]
+    assert _only(upload(h, items), "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    _armed_in_guided(h)
+    h.received()
+    assert h.command(M.MAV_CMD_MISSION_START)[0].result == M.MAV_RESULT_ACCEPTED
+    reached, rewritten = [], False
+    for _ in range(300):
+        msgs = h.run(0.5)
+        reached += [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"]
+        if not rewritten and reached.count(3) == 1 and h.fc.mission.jumps:
+            # after the jump was taken once: item 3 rewritten in place, 2 m further east
+            h.send(h.mav.mission_write_partial_list_encode(1, 1, 3, 3, 0))
+            req = [m for m in h.received() if m.get_type() == "MISSION_REQUEST"]
+            assert req and req[-1].seq == 3
+            new = wp(10.0, 12.0, 5.0)
+            h.send(h.mav.mission_item_int_encode(
+                1, 1, 3, new.frame, new.command, 0, 1, 0, 0, 0, 0, round(new.x * 1e7),
+                round(new.y * 1e7), new.z, 0))  # fmt: skip
+            acks = [m for m in h.received() if m.get_type() == "MISSION_ACK"]
+            assert acks and acks[-1].type == M.MAV_MISSION_ACCEPTED
+            rewritten = True
+        if not h.fc.armed:
+            break
+    assert rewritten
+    assert reached == [1, 2, 3, 2, 3, 5]
+    assert h.fc.mission.item(3).y == pytest.approx(wp(10.0, 12.0, 5.0).y)

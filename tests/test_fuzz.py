@@ -210,3 +210,78 @@ def test_a_stall_caught_up_holds_the_rate_and_a_lag_does_not():
     behind = {"SPEEDUP": [1.0, 1.0, 0.99], "CLOCK_ERR": [0.0, -60.0, -130.0]}
     assert not loop_timing(behind)["held"]  # on rate on average, but it never caught up
     assert not loop_timing({})["held"]  # no reports: nothing shows the loop ran
+
+
+FENCE_KINDS = [5000, 5001, 5002, 5003, 5004]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.lists(st.tuples(st.sampled_from(FENCE_KINDS), st.integers(-2, 7),
+                          st.floats(-80.0, 80.0), st.floats(-80.0, 80.0)),
+                max_size=12))  # fmt: skip
+def test_fence_uploads_with_any_vertex_counts_store_only_valid_fences(shapes):
+    """Whole fence uploads of arbitrary shapes, counts and orders: each gets one MISSION_ACK,
+    and the vehicle stores a fence only when it is one ArduPilot would store."""
+    from quad_sitl.autopilot.fence import fence_refusal
+    from quad_sitl.autopilot.mission import Item
+    from quad_sitl.mavlink_io.frames import Home
+
+    from tests.test_mission import FENCE, upload
+
+    home = Home()
+    items = []
+    for command, count, north, east in shapes:
+        lat, lon, _ = home.geodetic(north, east, 0.0)
+        items.append(Item(command, 0, float(count) * (10.0 if command in (5003, 5004) else 1.0),
+                          x=lat, y=lon))  # fmt: skip
+    h = Harness()
+    msgs = upload(h, items, FENCE)
+    acks = [m for m in msgs if m.get_type() == "MISSION_ACK"]
+    assert len(acks) == 1
+    if acks[0].type == M.MAV_MISSION_ACCEPTED:
+        assert fence_refusal(h.fc.mission.fence) is None
+        polygons, i = 0, 0
+        while i < len(items):  # a valid list: each polygon is param1 vertices in a row
+            step = int(items[i].param1) if items[i].command in (5001, 5002) else 1
+            polygons += items[i].command == 5001
+            i += step
+        assert len(h.fc.fence.inclusion) == polygons
+    else:
+        assert h.fc.mission.fence == []  # the fence before the upload: none
+    assert h.fc.arm(force=False) is not None  # the vehicle still answers
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.integers(-3, 8), st.integers(-3, 8), st.lists(st.sampled_from(MISSION_COMMANDS),
+                                                          max_size=6))  # fmt: skip
+def test_partial_writes_keep_the_mission_whole(first, last, commands):
+    """MISSION_WRITE_PARTIAL_LIST with any bounds and items: one ack, the mission's length
+    unchanged, and only the items in bounds replaced."""
+    from tests.test_mission import MISSION, REL, upload, wp
+
+    h = Harness()
+    base = [wp(10.0 * i, 0.0, 5.0) for i in range(1, 6)]
+    acks = [m for m in upload(h, base) if m.get_type() == "MISSION_ACK"]
+    assert acks[-1].type == M.MAV_MISSION_ACCEPTED
+    before = list(h.fc.mission.items)
+    h.received()
+    h.send(h.mav.mission_write_partial_list_encode(1, 1, first, last, MISSION))
+    msgs = h.received()
+    for command in commands:
+        req = [m for m in msgs if m.get_type() == "MISSION_REQUEST"]
+        if not req:
+            break
+        it = wp(1.0, 1.0, 7.0, command=command)
+        h.send(h.mav.mission_item_int_encode(1, 1, req[-1].seq, REL, it.command, 0, 1, 0, 0,
+                                             0, 0, round(it.x * 1e7), round(it.y * 1e7), it.z,
+                                             MISSION))  # fmt: skip
+        msgs = h.received()
+    assert len(h.fc.mission.items) == len(before)
+    acks = [m for m in msgs if m.get_type() == "MISSION_ACK"]
+    if acks and acks[-1].type == M.MAV_MISSION_ACCEPTED:
+        changed = [i + 1 for i, (a, b) in enumerate(zip(before, h.fc.mission.items,
+                                                        strict=True)) if a != b]  # fmt: skip
+        end = first if last == -1 else last  # -1: the start item alone, as the vehicle reads it
+        assert all(first <= seq <= end for seq in changed)
+    else:
+        assert h.fc.mission.items == before

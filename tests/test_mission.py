@@ -353,3 +353,33 @@ def test_guided_goto_by_mission_item_current_2_and_altitude_by_3():
     x = h.fc.state
     assert (x[0], -x[1], x[2]) == pytest.approx((6.0, -3.0, 4.0), abs=0.1)
     assert not h.fc.mission.items  # a go-to is not stored
+
+
+def _vertex(command: int, count: int, north: float, east: float) -> Item:
+    lat, lon, _ = HOME.geodetic(north, east, 0.0)
+    return Item(command, 0, float(count), x=lat, y=lon)
+
+
+SQUARE = [_vertex(5001, 4, n, e) for n, e in ((-50, -50), (-50, 50), (50, 50), (50, -50))]
+DEGENERATE_FENCES = [
+    ([_vertex(5001, 2, -50, 0), _vertex(5001, 2, 50, 0)], "Invalid vertex count (2)"),
+    (SQUARE[:3], "Incorrect item count"),  # says 4 vertices, gives 3
+    ([*SQUARE[:2], _vertex(5001, 3, 50, 50), SQUARE[3]], "Unexpected vertex count want=4 got=3"),
+    ([*SQUARE[:2], _vertex(5002, 4, 50, 50), SQUARE[3]], "Received incorrect vertex type"),
+    ([*SQUARE[:3], Item(5003, 0, 30.0, x=HOME.lat, y=HOME.lon)], "Received incorrect type"),
+    ([Item(5003, 0, 0.0, x=HOME.lat, y=HOME.lon)], "Non-positive circle radius"),
+]
+
+
+@pytest.mark.parametrize("fence, said", DEGENERATE_FENCES)
+def test_a_degenerate_fence_is_refused_and_the_old_one_kept(fence, said):
+    """Issue 25, item 3: a 2-vertex polygon or a vertex count that does not match its items
+    was accepted, after which home counted as outside and arming was refused for ever."""
+    h = Harness({"FENCE_ENABLE": 1, "FENCE_TYPE": 4})
+    assert _only(upload(h, SQUARE, FENCE), "MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    msgs = upload(h, fence, FENCE)
+    assert _only(msgs, "MISSION_ACK").type == M.MAV_MISSION_ERROR
+    assert any(t.startswith(said) for t in h.texts(msgs))
+    assert len(h.fc.mission.fence) == 4 and len(h.fc.fence.inclusion) == 1  # the square
+    assert h.command(176, 1, 4)[0].result == M.MAV_RESULT_ACCEPTED
+    assert h.command(400, 1)[0].result == M.MAV_RESULT_ACCEPTED  # home is inside it

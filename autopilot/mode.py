@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import enum
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 from quad_sitl.autopilot.cascade import Yaw
@@ -84,6 +85,22 @@ class FlightMode:
     def landing_now(self) -> bool:
         """Whether it is landing at this moment (RTL's last stage, AUTO's NAV_LAND)."""
         return self.landing
+
+
+@dataclass
+class YawSlew:
+    """A turn of the heading reference to ``target`` [rad, paper frame] at ``rate`` [rad/s]
+    (CONDITION_YAW's param2), by the shorter way round."""
+
+    target: float
+    rate: float
+
+    def step(self, psi: float, dt: float) -> tuple[float, bool]:
+        """The heading reference after ``dt`` s from ``psi``, and whether it is there."""
+        d = (self.target - psi + math.pi) % (2.0 * math.pi) - math.pi
+        if abs(d) <= self.rate * dt:
+            return self.target, True
+        return psi + math.copysign(self.rate * dt, d), False
 
 
 # --- what the pilot's modes share ------------------------------------------------------------

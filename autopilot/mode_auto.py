@@ -45,7 +45,7 @@ from quad_sitl.autopilot.mission import (
     Item,
     local_position,
 )
-from quad_sitl.autopilot.mode import FlightMode, Mode
+from quad_sitl.autopilot.mode import FlightMode, Mode, YawSlew
 from quad_sitl.autopilot.mode_land import descent
 from quad_sitl.autopilot.mode_rtl import Rtl
 from quad_sitl.autopilot.shaping import AxisShaper, ShaperLimits
@@ -96,6 +96,7 @@ class Auto(FlightMode):
         self._since = 0.0
         self._do_seq = 0  # next DO/CONDITION command after the nav one
         self._jump_do: int | None = None  # a DO past a finished DO_JUMP, started with the nav
+        self._slew: YawSlew | None = None  # CONDITION_YAW turning at its rate
         self._condition: tuple[Item, float] | None = None
         self._speed_xy: float | None = None  # m/s, DO_CHANGE_SPEED's
         self._speed_up: float | None = None
@@ -208,7 +209,7 @@ class Auto(FlightMode):
         it = m.item(nav)
         self._nav, self._nav_seq = it, nav
         self._do_seq = nav + 1
-        self._condition = None
+        self._condition = self._slew = None
         self._phase = "go"
         self._since = fc.t
         self._rtl = None
@@ -328,8 +329,16 @@ class Auto(FlightMode):
             self._leg.lim = self._leg_limits(self._leg.u)
 
     def _start_yaw(self, it: Item) -> None:
+        """CONDITION_YAW: to param1 at param2 deg/s (0: as fast as the attitude loop turns)."""
         psi = yaw_target(it.param1, it.param3, it.param4, self.fc.state[5])
-        self.fc.ref.yaw, self.fc.ref.psi = Yaw.ANGLE, psi
+        ref = self.fc.ref
+        if it.param2 > 0.0:
+            start = ref.psi if ref.yaw is Yaw.ANGLE else self.fc.state[5]
+            self._slew = YawSlew(psi, math.radians(it.param2))
+            ref.yaw, ref.psi = Yaw.ANGLE, start
+        else:
+            self._slew = None
+            ref.yaw, ref.psi = Yaw.ANGLE, psi
 
     def _check_condition(self) -> None:
         if self._condition is None:
@@ -344,7 +353,7 @@ class Auto(FlightMode):
             done = math.dist(x[:3], self._target) <= it.param1
         elif it.command == CONDITION_YAW:
             err = (x[5] - fc.ref.psi + math.pi) % (2 * math.pi) - math.pi
-            done = abs(err) < YAW_DONE_RAD
+            done = abs(err) < YAW_DONE_RAD and self._slew is None
         if done:
             seq = self._do_seq - 1
             self._condition = None
@@ -384,6 +393,10 @@ class Auto(FlightMode):
             if math.hypot(self._roi[0] - x[0], self._roi[1] - x[1]) > 1.0:
                 ref.yaw = Yaw.ANGLE
                 ref.psi = math.atan2(self._roi[1] - x[1], self._roi[0] - x[0])
+        if self._slew is not None:
+            ref.psi, done = self._slew.step(ref.psi, dt)
+            if done:
+                self._slew = None
         self._check_condition()
         self._run_do()
         if it.command == NAV_RETURN_TO_LAUNCH:
@@ -488,7 +501,7 @@ class Auto(FlightMode):
             fc.mission.current = nxt
             self._nav, self._nav_seq = it, nxt
             self._do_seq = nxt + 1
-            self._condition = None
+            self._condition = self._slew = None
             self._phase = "go"
             fc.event("info", f"Mission: {nxt} {NAMES[it.command]}")
             target = local_position(it, fc.mission.origin, fc.home, fc.state)

@@ -6,7 +6,9 @@ How each setpoint becomes the reference that eq. (6) tracks (``cascade.Reference
   WPNAV_SPEED horizontally, WPNAV_SPEED_UP and _DN vertically, POS_ACC_MAX;
 - velocity: the shaper's velocity command (VELOCITY), reached at POS_ACC_MAX and capped by
   the same speeds; the position follows;
-- acceleration: integrated into the velocity command each update, within the same caps;
+- acceleration: integrated into the velocity command each update, within the same caps; a
+  new acceleration goes on from the velocity the last one reached (from the vehicle's own
+  velocity when it starts), as ArduCopter's position controller integrates it;
 - position and velocity: the target moves at the velocity, which the shaper also takes as a
   feed-forward, so it follows without the square-root law's lag;
 - velocity and acceleration: the velocity command, moved by the acceleration;
@@ -26,7 +28,8 @@ from __future__ import annotations
 import math
 
 from quad_sitl.autopilot.cascade import XY, Yaw, Z
-from quad_sitl.autopilot.mode import FlightMode, Mode
+from quad_sitl.autopilot.mode import FlightMode, Mode, YawSlew
+from quad_sitl.autopilot.shaping import ShaperLimits
 from quad_sitl.sitl.dynamics import MODEL_TILT_MAX
 
 FOLLOW_SPEED = 0.5  # m/s: slower than this, a heading that follows travel stays as it is
@@ -43,6 +46,9 @@ class Guided(FlightMode):
         super().__init__(fc)
         self.submode = "hold"
         self.speed: float | None = None  # m/s, DO_CHANGE_SPEED's horizontal speed
+        self.speed_up: float | None = None  # m/s, DO_CHANGE_SPEED's climb speed (type 2)
+        self.speed_dn: float | None = None  # m/s, its descent speed (type 3)
+        self._slew: YawSlew | None = None  # CONDITION_YAW turning at its rate
         self._stamp = 0.0  # s, when the last timed target came
         self._timed = False  # the target stops at GUID_TIMEOUT (velocity, accel, attitude)
         self._vel = (0.0, 0.0, 0.0)  # m/s, the velocity command (NWU)
@@ -55,7 +61,8 @@ class Guided(FlightMode):
     def enter(self) -> str | None:
         self.submode = "hold"
         self._timed = False
-        self.speed = None
+        self.speed = self.speed_up = self.speed_dn = None
+        self._slew = None
         if self.fc.flying:
             self.fc.hold_position(self._xy_limits())
         else:
@@ -66,6 +73,15 @@ class Guided(FlightMode):
 
     def _xy_limits(self):
         return None if self.speed is None else self.fc.xy_limits(self.speed)
+
+    def _z_limits(self) -> ShaperLimits | None:
+        """The vertical shaper's limits with DO_CHANGE_SPEED's climb or descent speed, or
+        None for the defaults (WPNAV_SPEED_UP, _DN)."""
+        if self.speed_up is None and self.speed_dn is None:
+            return None
+        lim = self.fc.sim.cascade.limits
+        return ShaperLimits(self.speed_up or lim.vel_up, self.speed_dn or lim.vel_dn,
+                            lim.acc_max)  # fmt: skip
 
     def _ready(self, what: str) -> str | None:
         if self.fc.mode is not Mode.GUIDED:
@@ -134,8 +150,13 @@ class Guided(FlightMode):
         fc = self.fc
         self._leave_attitude()
         ref = fc.ref
-        ref.limits_xy, ref.limits_z = self._xy_limits(), None
-        self._vel = velocity or (0.0, 0.0, 0.0)
+        accelerating = position is None and velocity is None
+        if accelerating and self.submode not in ("vel", "accel"):
+            x = fc.state  # an acceleration starts from where the vehicle is going
+            self._vel = (x[6], x[7], x[8])
+        elif not accelerating:
+            self._vel = velocity or (0.0, 0.0, 0.0)
+        ref.limits_xy, ref.limits_z = self._xy_limits(), self._z_limits()
         self._acc = acceleration or (0.0, 0.0, 0.0)
         if position is not None:
             ref.x, ref.y, ref.z = position
@@ -150,6 +171,8 @@ class Guided(FlightMode):
         self._timed = velocity is not None or acceleration is not None
         self._stamp = fc.t
         self._yaw_follows = False
+        if yaw is not None or yaw_rate is not None or yaw_follows:
+            self._slew = None  # a setpoint's own heading replaces a CONDITION_YAW turn
         if yaw is not None:
             ref.yaw, ref.psi = Yaw.ANGLE, yaw
         elif yaw_rate is not None:
@@ -212,12 +235,20 @@ class Guided(FlightMode):
             phi, theta = phi * angle_max / lean, theta * angle_max / lean
         return phi, theta
 
-    def set_heading(self, psi: float) -> tuple[bool, str]:
-        """Turn to ``psi`` [rad] and hold it, the target otherwise as it is (CONDITION_YAW)."""
-        if not math.isfinite(psi):
+    def set_heading(self, psi: float, rate: float = 0.0) -> tuple[bool, str]:
+        """Turn to ``psi`` [rad] and hold it, the target otherwise as it is (CONDITION_YAW), at
+        ``rate`` [rad/s] when positive, else as fast as the attitude loop turns."""
+        if not (math.isfinite(psi) and math.isfinite(rate)):
             return False, "heading ignored: not a number"
         self._yaw_follows = False
-        self.fc.ref.yaw, self.fc.ref.psi = Yaw.ANGLE, psi
+        ref = self.fc.ref
+        if rate > 0.0:
+            start = ref.psi if ref.yaw is Yaw.ANGLE else self.fc.state[5]
+            self._slew = YawSlew(psi, rate)
+            ref.yaw, ref.psi = Yaw.ANGLE, start
+        else:
+            self._slew = None
+            ref.yaw, ref.psi = Yaw.ANGLE, psi
         return True, ""
 
     def brake_and_hold(self) -> None:
@@ -227,12 +258,19 @@ class Guided(FlightMode):
         self.submode = "hold"
         self._timed = False
 
-    def change_speed(self, speed: float) -> tuple[bool, str]:
-        """DO_CHANGE_SPEED in GUIDED: the horizontal speed of targets from now on [m/s]."""
+    def change_speed(self, speed: float, kind: int = 0) -> tuple[bool, str]:
+        """DO_CHANGE_SPEED in GUIDED: the horizontal (kind 0, 1), climb (2) or descent (3)
+        speed of targets from now on [m/s]."""
         if not (math.isfinite(speed) and 0.2 <= speed <= 50.0):
             return False, f"Change speed: {speed:g} m/s outside [0.2, 50]"
-        self.speed = speed
-        self.fc.ref.limits_xy = self._xy_limits()
+        if kind == 2:
+            self.speed_up = speed
+        elif kind == 3:
+            self.speed_dn = speed
+        else:
+            self.speed = speed
+        ref = self.fc.ref
+        ref.limits_xy, ref.limits_z = self._xy_limits(), self._z_limits()
         return True, ""
 
     # --- the mode's update ----------------------------------------------------------------
@@ -244,6 +282,10 @@ class Guided(FlightMode):
         ref = fc.ref
         if self.submode == "takeoff" and fc.landed_state.name != "TAKEOFF":
             self.submode = "pos"
+        if self._slew is not None and ref.yaw is Yaw.ANGLE:
+            ref.psi, done = self._slew.step(ref.psi, dt)
+            if done:
+                self._slew = None
         if self._timed and fc.t - self._stamp > fc.params["GUID_TIMEOUT"]:
             self._timeout()
             return
@@ -272,7 +314,8 @@ class Guided(FlightMode):
         speed = self.speed if self.speed is not None else lim.vel_xy
         h = math.hypot(v[0], v[1])
         vx, vy = (v[0], v[1]) if h <= speed else (v[0] * speed / h, v[1] * speed / h)
-        return vx, vy, min(max(v[2], -lim.vel_dn), lim.vel_up)
+        up, dn = self.speed_up or lim.vel_up, self.speed_dn or lim.vel_dn
+        return vx, vy, min(max(v[2], -dn), up)
 
     def _follow_travel(self) -> None:
         fc = self.fc

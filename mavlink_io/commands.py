@@ -288,25 +288,24 @@ def _change_speed(vehicle, link, cmd):
         fc.auto.change_speed(int(kind), speed)
         return ACCEPTED, None
     if fc.mode is Mode.GUIDED:
-        if kind > 1:
-            return UNSUPPORTED, "Change speed: GUIDED changes the horizontal speed only"
         if speed <= 0:
             return ACCEPTED, None
-        ok, reason = fc.guided.change_speed(speed)
+        ok, reason = fc.guided.change_speed(speed, int(kind))
         return (ACCEPTED, None) if ok else (DENIED, reason)
     return TEMP_REJECTED, f"Change speed: needs GUIDED or AUTO, not {fc.mode.name}"
 
 
 def _condition_yaw(vehicle, link, cmd):
-    """CONDITION_YAW in GUIDED: param1 deg, param3 direction (-1 counter-clockwise), param4
-    1 relative. The turn is at the attitude loop's pace (param2's rate is not followed)."""
-    angle, direction, relative = cmd.p[0], cmd.p[2], cmd.p[3]
-    if not _finite(angle, direction, relative) or not -360.0 <= angle <= 360.0:
+    """CONDITION_YAW in GUIDED: param1 deg, param2 deg/s (0: as fast as the attitude loop
+    turns), param3 direction (-1 counter-clockwise), param4 1 relative."""
+    angle, rate, direction, relative = cmd.p[0], cmd.p[1], cmd.p[2], cmd.p[3]
+    if not _finite(angle, rate, direction, relative) or not -360.0 <= angle <= 360.0:
         return DENIED, "Condition yaw: param1 must be an angle in degrees"
     fc = vehicle.fc
     if fc.mode is not Mode.GUIDED or not (fc.armed and fc.flying):
         return FAILED, "Condition yaw: needs GUIDED and flying"
-    ok, reason = fc.guided.set_heading(yaw_target(angle, direction, relative, fc.state[5]))
+    target = yaw_target(angle, direction, relative, fc.state[5])
+    ok, reason = fc.guided.set_heading(target, math.radians(max(rate, 0.0)))
     return (ACCEPTED, None) if ok else (FAILED, reason)
 
 

@@ -205,8 +205,47 @@ def test_condition_yaw_change_speed_and_the_broadcast_target():
     sp(h, 0x0DF8, target=(0, 0), pos=(60.0, 0.0, -10.0))
     h.run(15.0)
     assert math.hypot(*ned_velocity(h)[:2]) == pytest.approx(3.0, abs=0.2)
-    assert h.command(M.MAV_CMD_DO_CHANGE_SPEED, 2, 1.0)[0].result == M.MAV_RESULT_UNSUPPORTED
     assert h.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 200.0)[0].result == M.MAV_RESULT_DENIED
+
+
+def test_condition_yaw_turns_at_its_rate():
+    """Issue 25, item 9: param2's rate was ignored (90° at 10°/s turned in 0.8 s)."""
+    h = Harness()
+    h.take_off(10.0)
+    assert h.command(M.MAV_CMD_CONDITION_YAW, 90, 10, 1, 0)[0].result == ACCEPTED
+    h.run(4.5)
+    assert math.degrees(heading(h)) == pytest.approx(45.0, abs=5.0)  # halfway at 10°/s
+    h.run(6.0)
+    assert math.degrees(heading(h)) == pytest.approx(90.0, abs=1.0)
+
+
+def test_do_change_speed_sets_the_climb_and_descent_speed_in_guided():
+    """Issue 25, item 9: type 2 (climb) was UNSUPPORTED in GUIDED; ArduCopter accepts it."""
+    h = Harness()
+    h.take_off(5.0)
+    assert h.command(M.MAV_CMD_DO_CHANGE_SPEED, 2, 1.0)[0].result == ACCEPTED
+    sp(h, 0x0DF8, pos=(0.0, 0.0, -25.0))
+    h.run(10.0)
+    assert -ned_velocity(h)[2] == pytest.approx(1.0, abs=0.1)  # WPNAV_SPEED_UP is 2.5 m/s
+    assert h.command(M.MAV_CMD_DO_CHANGE_SPEED, 3, 0.5)[0].result == ACCEPTED
+    sp(h, 0x0DF8, pos=(0.0, 0.0, -5.0))
+    h.run(8.0)
+    assert ned_velocity(h)[2] == pytest.approx(0.5, abs=0.1)
+
+
+def test_an_acceleration_setpoint_streamed_grows_the_velocity():
+    """Issue 25, item 7: streamed at 5 Hz with afx = -1 m/s², each setpoint restarted the
+    velocity from zero: it settled at -0.64 m/s instead of growing to the speed limit."""
+    h = Harness()
+    h.take_off(10.0)
+    for _ in range(25):  # 5 s at 5 Hz
+        sp(h, 0x0C3F, acc=(-1.0, 0.0, 0.0))
+        h.run(0.2)
+    assert ned_velocity(h)[0] == pytest.approx(-5.0, abs=0.6)
+    for _ in range(40):  # 8 s more: on to WPNAV_SPEED (10 m/s)
+        sp(h, 0x0C3F, acc=(-1.0, 0.0, 0.0))
+        h.run(0.2)
+    assert ned_velocity(h)[0] == pytest.approx(-10.0, abs=0.5)
 
 
 def test_setpoints_for_another_vehicle_are_ignored():

@@ -87,6 +87,7 @@ PARAM_COLUMNS, N_PARAM = _columns(
     ("PLANT", 9), ("RATES", 3), ("DIST", 10),
     ("COMP", 6 * N_COMP), ("MIX", 1), ("SMOOTH_TILT", 1), ("LEASH", 1),
     ("REF_MORE", 7), ("REF_KINDS", 3), ("LIM_XY", 5), ("LIM_Z", 5), ("ARMED", 1),
+    ("DIST_ROW0", 1),
 )  # fmt: skip
 REF, GAINS, NOMINAL, PLANT, RATES, DIST, COMP = (
     PARAM_COLUMNS[n] for n in ("REF", "GAINS", "NOMINAL", "PLANT", "RATES", "DIST", "COMP")
@@ -96,6 +97,7 @@ TILT_MAX, THR_MIN, THR_MAX, Z_FF, Z_TILT = (
 )
 ERR_RATE_D, SHAPING, SHAPE_WF = (PARAM_COLUMNS[n] for n in ("ERR_RATE_D", "SHAPING", "SHAPE_WF"))
 MIX, SMOOTH_TILT, LEASH = (PARAM_COLUMNS[n] for n in ("MIX", "SMOOTH_TILT", "LEASH"))
+DIST_ROW0 = PARAM_COLUMNS["DIST_ROW0"]  # the random sample the table's first row is (0 here)
 REF_MORE, REF_KINDS, LIM_XY, LIM_Z, ARMED = (
     PARAM_COLUMNS[n] for n in ("REF_MORE", "REF_KINDS", "LIM_XY", "LIM_Z", "ARMED")
 )
@@ -670,7 +672,10 @@ def _disturbance(p, d, t, q):
         for j in range(6):
             q[j] = p[DIST + 1 + j] * sn
     else:
-        k = min(math.floor((t - t0) * rate + 1e-9), d.shape[0] - 1)
+        # the table holds samples DIST_ROW0.. (a vehicle's chunk keeps only those it flies)
+        k0 = int(p[DIST_ROW0])
+        k = min(math.floor((t - t0) * rate + 1e-9), k0 + d.shape[0] - 1) - k0
+        k = max(k, 0)
         for j in range(6):
             q[j] = d[k, j]
 

@@ -83,6 +83,7 @@ class Chunk:
         self._key: tuple | None = None
         self._table: np.ndarray = np.zeros((1, 6))
         self._table_of: object | None = None
+        self._table_first = 0  # the random sample the table's first row is
         self._eligible_key: tuple | None = None
         self._eligible = False
         self.chunks = 0  # chunks flown, and the ticks in them (for the bench and the tests)
@@ -115,7 +116,8 @@ class Chunk:
     def fly(self, sim, n: int) -> None:
         p = self._params(sim)
         self._pack(sim)
-        table = self._cover(sim, (sim.tick + n) * sim.plant.dt)
+        table = self._cover(sim, sim.tick * sim.plant.dt, (sim.tick + n) * sim.plant.dt)
+        p[batch.DIST_ROW0] = self._table_first
         _fly(self.s, p, table, n)
         self._unpack(sim)
         self.chunks += 1
@@ -137,16 +139,24 @@ class Chunk:
         q[ARMED] = 1.0 if sim.armed else 0.0
         return q
 
-    def _cover(self, sim, t_end: float) -> np.ndarray:
-        """The random disturbance's samples up to simulated time ``t_end`` [s]."""
+    def _cover(self, sim, t_start: float, t_end: float) -> np.ndarray:
+        """The random disturbance's samples from simulated time ``t_start`` to ``t_end`` [s]:
+        whole blocks of ``Disturbance``'s draw around them, redrawn only when the chunk
+        leaves them, so the table stays a few hundred rows however long the flight."""
         d = sim.disturbance
         cfg = d.config
         if cfg.kind != "random" or not any(d.peak):
+            self._table_first = 0
             return self._table
-        rows = math.floor(max(t_end - cfg.t0, 0.0) * cfg.rate_hz + 1e-9) + 2
-        if self._table_of is not d or rows > self._table.shape[0]:
+        first = max(math.floor((t_start - cfg.t0) * cfg.rate_hz + 1e-9), 0)
+        last = max(math.floor((t_end - cfg.t0) * cfg.rate_hz + 1e-9), 0) + 1
+        have = self._table_first, self._table_first + self._table.shape[0] - 1
+        if self._table_of is not d or first < have[0] or last > have[1]:
+            block = d.BLOCK
+            start = first // block * block
             self._table_of = d
-            self._table = d.table(max(rows, 2 * self._table.shape[0]))
+            self._table = d.rows(start, (last // block + 1) * block - start)
+            self._table_first = start
         return self._table
 
     def _pack(self, sim) -> None:

@@ -20,7 +20,7 @@ unit nor generator. This module's reading, and why:
 Everything is settable: magnitude, rate, channels, seed. Values are pure functions of simulated
 time: the same seed and time give the same q whatever the order of queries.
 
-*Cost.* The random kind draws its samples in blocks of ``_BLOCK`` from one PCG64 stream per
+*Cost.* The random kind draws its samples in blocks of ``BLOCK`` from one PCG64 stream per
 seed, and any block is reached directly by advancing the stream (``PCG64.advance``), so the
 value at 24 hours costs what it costs at 0 s and nothing is kept but the current block. The
 value is cached for its 0.1 s interval: most physics ticks return it at once.
@@ -65,7 +65,7 @@ class DisturbanceConfig:
 class Disturbance:
     """Equivalent disturbance ``q(t)`` in the units of eq. (4), for one airframe."""
 
-    _BLOCK = 256  # random samples drawn at a time (each a row of 6)
+    BLOCK = 256  # random samples drawn at a time (each a row of 6)
 
     def __init__(self, config: DisturbanceConfig, airframe: Airframe) -> None:
         self.config = config
@@ -110,13 +110,21 @@ class Disturbance:
     def table(self, n: int) -> np.ndarray:
         """The first ``n`` random samples as q values, shape (n, 6): what ``value`` returns
         in each 1/rate interval (for the compiled batch stepper)."""
-        blocks = [self._draw(b) for b in range(-(-n // self._BLOCK))]
+        blocks = [self._draw(b) for b in range(-(-n // self.BLOCK))]
         rows = np.concatenate(blocks) if blocks else np.empty((0, 6))
         return rows[:n] * np.asarray(self.peak)
 
+    def rows(self, first: int, n: int) -> np.ndarray:
+        """Random samples ``first``..``first + n - 1`` as q values, shape (n, 6): the same
+        numbers ``value`` and ``table`` give for them."""
+        b0, b1 = first // self.BLOCK, (first + n - 1) // self.BLOCK
+        raw = np.concatenate([self._draw(b) for b in range(b0, b1 + 1)])
+        i = first - b0 * self.BLOCK
+        return raw[i : i + n] * np.asarray(self.peak)
+
     def _row(self, k: int) -> np.ndarray:
         """Raw sample ``k``, in [-1, 1] (6,)."""
-        b, i = divmod(k, self._BLOCK)
+        b, i = divmod(k, self.BLOCK)
         if b != self._block_index:
             self._block, self._block_index = self._draw(b), b
         return self._block[i]
@@ -125,5 +133,5 @@ class Disturbance:
         """Block ``b`` of the seed's stream: the rows a generator seeded once would give
         after drawing ``b`` blocks (uniform takes one 64-bit draw a number)."""
         bits = np.random.PCG64(self.config.seed)  # what default_rng(seed) is built on
-        bits.advance(b * self._BLOCK * 6)
-        return np.random.Generator(bits).uniform(-1.0, 1.0, size=(self._BLOCK, 6))
+        bits.advance(b * self.BLOCK * 6)
+        return np.random.Generator(bits).uniform(-1.0, 1.0, size=(self.BLOCK, 6))

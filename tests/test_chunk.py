@@ -207,3 +207,21 @@ def test_the_vehicle_heartbeats_boot_while_it_compiles_and_starts_its_clock_when
         runner.join(10)
         link.close()
         gcs.close()
+
+
+def test_the_random_disturbance_table_stays_small_however_long_the_flight():
+    """Issue 25, item 12: the chunk's table covered t = 0 to now, redrawn from zero at each
+    doubling (86 MB after half an hour at DIST_RATE_HZ 1000). It keeps only the blocks the
+    chunk flies, and their rows are the readable path's own samples."""
+    pytest.importorskip("numba")
+    from quad_sitl.autopilot.chunk import Chunk
+
+    sim = Simulation(ParameterSet({"DIST_KIND": 3, "DIST_RATE_HZ": 1000}),  # random
+                     backend="compiled")  # fmt: skip
+    d = sim.disturbance
+    chunk = Chunk()
+    for t in (0.0, 0.5, 600.0, 1800.0, 86_400.0):  # from boot to a day
+        table = chunk._cover(sim, t, t + 0.02)
+        assert table.shape[0] <= 2 * d.BLOCK
+        k = int((t - d.config.t0) * d.config.rate_hz + 1e-9) - chunk._table_first
+        np.testing.assert_array_equal(table[k], d.value(t + 1e-6))

@@ -97,7 +97,7 @@ class Auto(FlightMode):
         self._do_seq = 0  # next DO/CONDITION command after the nav one
         self._jump_do: int | None = None  # a DO past a finished DO_JUMP, started with the nav
         self._slew: YawSlew | None = None  # CONDITION_YAW turning at its rate
-        self._condition: tuple[Item, float] | None = None
+        self._condition: tuple[Item, float, int] | None = None  # (item, since [s], seq)
         self._speed_xy: float | None = None  # m/s, DO_CHANGE_SPEED's
         self._speed_up: float | None = None
         self._speed_dn: float | None = None
@@ -289,7 +289,7 @@ class Auto(FlightMode):
     def _start_do(self, it: Item, seq: int) -> None:
         """One DO command, or a CONDITION that holds the ones after it back."""
         if it.command in (CONDITION_DELAY, CONDITION_DISTANCE, CONDITION_YAW):
-            self._condition = (it, self.fc.t)
+            self._condition = (it, self.fc.t, seq)
             if it.command == CONDITION_YAW:
                 self._start_yaw(it)
             self._check_condition()
@@ -343,7 +343,7 @@ class Auto(FlightMode):
     def _check_condition(self) -> None:
         if self._condition is None:
             return
-        it, since = self._condition
+        it, since, seq = self._condition
         fc = self.fc
         x = fc.state
         done = False
@@ -355,7 +355,6 @@ class Auto(FlightMode):
             err = (x[5] - fc.ref.psi + math.pi) % (2 * math.pi) - math.pi
             done = abs(err) < YAW_DONE_RAD and self._slew is None
         if done:
-            seq = self._do_seq - 1
             self._condition = None
             self._complete(seq)
 

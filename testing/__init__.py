@@ -275,10 +275,10 @@ class Sitl:
 
     # --- what every script does ------------------------------------------------------------
 
-    def command(self, cmd: int, *params: float, timeout: float = 5.0) -> int:
+    def command(self, cmd: int, *params: float, timeout: float = 5.0, confirmation: int = 0) -> int:
         """COMMAND_LONG ``cmd``; returns the result of its COMMAND_ACK."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        self.master.mav.command_long_send(self.system, 1, cmd, 0, *p)
+        self.master.mav.command_long_send(self.system, 1, cmd, confirmation, *p)
         ack = self.wait_message("COMMAND_ACK", lambda m: m.command == cmd, timeout)
         return ack.result
 
@@ -363,11 +363,19 @@ class Sitl:
             last = max(last, t)
         raise SitlError(f"{self.kind}: no restart within {timeout:g} s of the reboot")
 
-    def upload_mission(self, items: list[tuple], timeout: float = 10.0) -> int:
+    def upload_mission(self, items: list[tuple], timeout: float = 10.0, kind: int = 0,
+                       first: int | None = None) -> int:  # fmt: skip
         """The mission protocol: ``items`` as (command, frame, p1, p2, p3, p4, lat, lon, alt)
-        with lat/lon in degrees, item 0 first (home, as ArduPilot keeps it). Returns the
-        MISSION_ACK type."""
-        self.master.mav.mission_count_send(self.system, 1, len(items), 0)
+        with lat/lon in degrees; for the mission (``kind`` 0) item 0 first (home, as ArduPilot
+        keeps it), for the fence (1) and rally (2) lists their own items. With ``first``, a
+        MISSION_WRITE_PARTIAL_LIST of ``items`` from that seq on. Returns the MISSION_ACK
+        type."""
+        if first is None:
+            self.master.mav.mission_count_send(self.system, 1, len(items), kind)
+        else:
+            last = first + len(items) - 1
+            self.master.mav.mission_write_partial_list_send(self.system, 1, first, last, kind)
+            items = [None] * first + list(items)
         while True:
             msg = self.wait_message(None, lambda m: m.get_type() in (
                 "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"), timeout)  # fmt: skip
@@ -376,7 +384,7 @@ class Sitl:
             cmd, frame, p1, p2, p3, p4, lat, lon, alt = items[msg.seq]
             self.master.mav.mission_item_int_send(
                 self.system, 1, msg.seq, frame, cmd, 0, 1, p1, p2, p3, p4,
-                round(lat * 1e7), round(lon * 1e7), alt, 0)  # fmt: skip
+                round(lat * 1e7), round(lon * 1e7), alt, kind)  # fmt: skip
 
     def ned_to_global(self, north: float, east: float) -> tuple[float, float]:
         """(lat, lon) [deg] of a point ``north``, ``east`` m from home (flat earth)."""

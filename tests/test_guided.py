@@ -255,3 +255,18 @@ def test_setpoints_for_another_vehicle_are_ignored():
     h.run(2.0)
     assert h.fc.ref.x == pytest.approx(0.0, abs=0.01)  # still the takeoff's position
     assert h.vehicle.counters["ignored_target"] >= 1
+
+
+def test_outside_guided_the_position_target_is_the_shaped_reference():
+    """Issue 25, item 11, kept as a deliberate difference (docs/compatibility.md): ArduCopter
+    sends POSITION_TARGET_LOCAL_NED in GUIDED only; here it goes out in every mode, carrying
+    the reference the paper's position loop tracks, which `quad-sitl plot`, the demo and the
+    live view draw against the response."""
+    h = Harness()
+    h.take_off(10.0)
+    assert h.command(176, 1, 5)[0].result == ACCEPTED  # LOITER
+    msgs = h.run(1.2)
+    pt = [m for m in msgs if m.get_type() == "POSITION_TARGET_LOCAL_NED"][-1]
+    sx, sy, sz = h.fc.sim.cascade.shapers
+    assert (pt.x, pt.y, pt.z) == pytest.approx((sx.r, -sy.r, -sz.r), abs=0.01)
+    assert pt.type_mask != 0

@@ -8,6 +8,13 @@ NO_SMART_RTL = (
     "does when SmartRTL cannot start, and says so in ArduCopter's words",
 )
 
+FINAL_LAND = (
+    "deliberate",
+    "quad-sitl reports the mission's last LAND as reached when it disarms on landing (its "
+    "tests, MAVProxy users and the mission's end wait for it); ArduCopter ends the mission at "
+    "that disarm without a MISSION_ITEM_REACHED for it",
+)
+
 DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
     "gcs_action_3": {"mode": NO_SMART_RTL, "mode_after_3s": NO_SMART_RTL, "texts": NO_SMART_RTL},
     "gcs_action_4": {"mode": NO_SMART_RTL, "mode_after_3s": NO_SMART_RTL, "texts": NO_SMART_RTL},
@@ -28,12 +35,14 @@ DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
             "with the disarm alone",
         )
     },
-    "param_round_trip": {
-        "FS_GCS_ENABLE": (
+    "do_after_jump": {"final_land_reported": FINAL_LAND},
+    "partial_write_in_auto": {"final_land_reported": FINAL_LAND},
+    "diagonal_speed": {
+        "peak_m_s": (
             "open",
-            "issue 25 (parameter types): every integer parameter travels as INT32 here; "
-            "ArduCopter sends each in its own type (INT8 for FS_GCS_ENABLE). The value is the "
-            "same, and MAVProxy, MAVSDK and QGroundControl read either",
+            "issue 25, item 8: GUIDED's position target is shaped per axis, so a diagonal move "
+            "reaches WPNAV_SPEED on each axis (up to 1.41 times it); the fix is a straight "
+            "leg as AUTO flies, which the recovery bound (docs/recovery.md) must then cover",
         )
     },
 }

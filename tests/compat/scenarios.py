@@ -536,3 +536,151 @@ def param_round_trip(v):
         m = v.get_param(name)
         out[name] += [m.param_value, m.param_type]
     return out
+
+
+# --- issue 25: missions, GUIDED and parameters ------------------------------------------------
+
+WP, LAND, JUMP, YAW, REL, MISSION_FRAME = 16, 21, 177, 115, 3, 2
+
+
+def _reached_in_auto(v: Sitl, timeout: float = 200.0, during=None) -> list[int]:
+    """Switch to AUTO and collect MISSION_ITEM_REACHED until disarmed; ``during(v, reached)``
+    runs each message."""
+    reached: list[int] = []
+    v.set_mode("AUTO")
+    end = v.sim_time + timeout
+    after = None  # the landing's own report may come just after the disarm: 2 s more
+    while (v.armed or after is None or v.sim_time < after) and v.sim_time < end:
+        if not v.armed and after is None:
+            after = v.sim_time + 2.0
+        msg = v._pump()
+        is_reached = msg is not None and msg.get_type() == "MISSION_ITEM_REACHED"
+        if is_reached and (not reached or reached[-1] != msg.seq):
+            reached.append(msg.seq)
+        if during is not None:
+            during(v, reached)
+    return reached
+
+
+@scenario("Item 1: DO_SET_HOME by COMMAND_LONG with an AMSL altitude (584 m, the ground)")
+def set_home_amsl(v):
+    v.wait_ready()
+    lat, lon = v.ned_to_global(10.0, 0.0)
+    result = v.command(179, 0, 0, 0, 0, lat, lon, 584.0)
+    v.command(512, 242)  # MAV_CMD_REQUEST_MESSAGE: HOME_POSITION
+    home = v.wait_message("HOME_POSITION", timeout=5)
+    return {"result": result, "home_amsl_m": round(home.altitude / 1000.0)}
+
+
+@scenario("Item 2: a partial write of one item while AUTO flies a DO_JUMP loop")
+def partial_write_in_auto(v):
+    a, b, o = v.ned_to_global(10, 0), v.ned_to_global(10, 10), v.ned_to_global(0, 0)
+    v.wait_ready()
+    v.upload_mission([(WP, 0, 0, 0, 0, 0, *o, 0), (WP, REL, 0, 0, 0, 0, *a, 5),
+                      (WP, REL, 0, 0, 0, 0, *b, 5), (JUMP, MISSION_FRAME, 1, 1, 0, 0, 0, 0, 0),
+                      (LAND, REL, 0, 0, 0, 0, *o, 0)])  # fmt: skip
+    fly_up(v, 5.0)
+    acks = []
+
+    def rewrite(v, reached):
+        if not acks and reached.count(1) == 2:  # the jump taken once: item 2, 2 m further
+            lat, lon = v.ned_to_global(10, 12)
+            acks.append(v.upload_mission([(WP, REL, 0, 0, 0, 0, lat, lon, 5)], first=2))
+
+    reached = _reached_in_auto(v, during=rewrite)
+    return {"ack": acks, "reached": [s for s in reached if s != 4],
+            "final_land_reported": 4 in reached}  # fmt: skip
+
+
+@scenario("Item 3: degenerate fences (2 vertices; a count that does not match) are refused")
+def degenerate_fence(v):
+    v.wait_ready()
+    p = [v.ned_to_global(n, e) for n, e in ((-50, -50), (-50, 50), (50, 50), (50, -50))]
+    two = v.upload_mission([(5001, 0, 2, 0, 0, 0, *p[0], 0), (5001, 0, 2, 0, 0, 0, *p[1], 0)],
+                           kind=1)  # fmt: skip
+    short = v.upload_mission([(5001, 0, 4, 0, 0, 0, *q, 0) for q in p[:3]], kind=1)
+    square = v.upload_mission([(5001, 0, 4, 0, 0, 0, *q, 0) for q in p], kind=1)
+    return {"two_vertices": two, "count_mismatch": short, "square": square}
+
+
+@scenario("Item 4: a CONDITION_YAW right after a finished DO_JUMP is flown")
+def do_after_jump(v):
+    a, b, o = v.ned_to_global(10, 0), v.ned_to_global(10, 10), v.ned_to_global(0, 0)
+    v.wait_ready()
+    v.upload_mission([(WP, 0, 0, 0, 0, 0, *o, 0), (WP, REL, 0, 0, 0, 0, *a, 5),
+                      (WP, REL, 0, 0, 0, 0, *b, 5), (JUMP, MISSION_FRAME, 1, 1, 0, 0, 0, 0, 0),
+                      (YAW, MISSION_FRAME, 90, 0, 0, 0, 0, 0, 0),
+                      (LAND, REL, 0, 0, 0, 0, *b, 0)])  # fmt: skip
+    fly_up(v, 5.0)
+    headings = []
+
+    def heading(v, reached):
+        hud = v.last.get("VFR_HUD")
+        if hud is not None and v.altitude < 1.0:
+            headings.append(hud.heading)
+
+    reached = _reached_in_auto(v, during=heading)
+    last = round(headings[-1], -1) % 360 if headings else None
+    return {"reached": [s for s in reached if s != 5], "final_land_reported": 5 in reached,
+            "heading_landing_10deg": last}  # fmt: skip
+
+
+@scenario("Item 5: a mission item in MAV_FRAME_LOCAL_NED is UNSUPPORTED_FRAME")
+def local_ned_item(v):
+    v.wait_ready()
+    o = v.ned_to_global(0, 0)
+    return {"ack": v.upload_mission([(WP, 0, 0, 0, 0, 0, *o, 0), (WP, 1, 0, 0, 0, 0, 0, 0, 5)])}
+
+
+@scenario("Item 6: NAV_TAKEOFF with yaw NaN, then its retry with confirmation 1")
+def takeoff_retry_nan(v):
+    v.wait_ready()
+    v.set_mode("GUIDED")
+    v.arm()
+    first = v.command(22, 0, 0, 0, math.nan, 0, 0, 5.0)
+    retry = v.command(22, 0, 0, 0, math.nan, 0, 0, 5.0, confirmation=1)
+    return {"first": first, "retry": retry}
+
+
+@scenario("Item 7: an acceleration setpoint (afx -1 m/s²) streamed at 5 Hz for 5 s")
+def acceleration_setpoint(v):
+    fly_up(v, 10.0)
+    end = v.sim_time + 5.0
+    while v.sim_time < end:
+        v.master.mav.set_position_target_local_ned_send(
+            0, v.system, 1, 1, 0x0C3F, 0, 0, 0, 0, 0, 0, -1.0, 0, 0, 0, 0)  # fmt: skip
+        v.wait(0.2)
+    lp = v.last["LOCAL_POSITION_NED"]
+    return {"vx_after_5s": round(lp.vx)}
+
+
+@scenario("Item 8: a 40 m diagonal GUIDED move with WPNAV_SPEED 10 m/s: the peak speed")
+def diagonal_speed(v):
+    fly_up(v, 10.0)
+    v.goto_ned(28.3, 28.3, -10.0)
+    top = 0.0
+    end = v.sim_time + 15.0
+    while v.sim_time < end:
+        v._pump()
+        top = max(top, speed(v))
+    return {"peak_m_s": round(top)}
+
+
+@scenario("Item 9: CONDITION_YAW 90° at 10°/s in GUIDED: the heading after 4.5 s")
+def condition_yaw_rate(v):
+    fly_up(v, 5.0)
+    result = v.command(115, 90, 10, 1, 0)
+    v.wait(4.5)
+    midway = v.last["VFR_HUD"].heading
+    v.wait(8.0)
+    return {"result": result, "turning_at_the_rate": 20 <= midway <= 60,
+            "there_after_12s": abs(v.last["VFR_HUD"].heading - 90) <= 3}  # fmt: skip
+
+
+@scenario("Item 9: DO_CHANGE_SPEED climb (type 2) 1 m/s in GUIDED, then a climb of 20 m")
+def change_climb_speed(v):
+    fly_up(v, 5.0)
+    result = v.command(178, 2, 1.0, -1, 0)
+    v.goto_ned(0, 0, -25.0)
+    v.wait(10.0)
+    return {"result": result, "climb_rate_m_s": round(-v.last["LOCAL_POSITION_NED"].vz, 1)}

@@ -141,6 +141,17 @@ FOOTER = """
   said once; the same text twice would be a repeat.
 - Parameters list `[value set, wire type, value after reboot, wire type]` (MAV_PARAM_TYPE: 2
   INT8, 4 INT16, 6 INT32, 9 REAL32).
+- Mission acks are MAV_MISSION_RESULT (0 accepted, 1 error, 2 unsupported frame).
+
+## Deliberate differences outside the scenarios
+
+- **POSITION_TARGET_LOCAL_NED goes out in every mode**, not in GUIDED alone: outside GUIDED it
+  carries the shaped reference the paper's position loop tracks, which `quad-sitl plot`, the
+  demo and the live view draw against the response
+  (`tests/test_guided.py::test_outside_guided_the_position_target_is_the_shaped_reference`).
+- **No radio but MAVLink**, **both clocks** for the link timeouts, **no SmartRTL**, and the
+  texts ArduCopter does not send: [failsafes.md](failsafes.md#differences-from-arducopter).
+- **Terrain frames** are refused (UNSUPPORTED_FRAME): there is no terrain database here.
 """
 
 

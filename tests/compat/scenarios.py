@@ -663,7 +663,7 @@ def diagonal_speed(v):
     while v.sim_time < end:
         v._pump()
         top = max(top, speed(v))
-    return {"peak_m_s": round(top)}
+    return {"over_the_limit_by_10pct": top > 11.0}
 
 
 @scenario("Item 9: CONDITION_YAW 90° at 10°/s in GUIDED: the heading after 4.5 s")

@@ -87,7 +87,7 @@ PARAM_COLUMNS, N_PARAM = _columns(
     ("PLANT", 9), ("RATES", 3), ("DIST", 10),
     ("COMP", 6 * N_COMP), ("MIX", 1), ("SMOOTH_TILT", 1), ("LEASH", 1),
     ("REF_MORE", 7), ("REF_KINDS", 3), ("LIM_XY", 5), ("LIM_Z", 5), ("ARMED", 1),
-    ("DIST_ROW0", 1),
+    ("DIST_ROW0", 1), ("LIM_Y", 5),
 )  # fmt: skip
 REF, GAINS, NOMINAL, PLANT, RATES, DIST, COMP = (
     PARAM_COLUMNS[n] for n in ("REF", "GAINS", "NOMINAL", "PLANT", "RATES", "DIST", "COMP")
@@ -98,6 +98,7 @@ TILT_MAX, THR_MIN, THR_MAX, Z_FF, Z_TILT = (
 ERR_RATE_D, SHAPING, SHAPE_WF = (PARAM_COLUMNS[n] for n in ("ERR_RATE_D", "SHAPING", "SHAPE_WF"))
 MIX, SMOOTH_TILT, LEASH = (PARAM_COLUMNS[n] for n in ("MIX", "SMOOTH_TILT", "LEASH"))
 DIST_ROW0 = PARAM_COLUMNS["DIST_ROW0"]  # the random sample the table's first row is (0 here)
+LIM_Y = PARAM_COLUMNS["LIM_Y"]  # y's shaper limits (Reference.limits_y, else LIM_XY's)
 REF_MORE, REF_KINDS, LIM_XY, LIM_Z, ARMED = (
     PARAM_COLUMNS[n] for n in ("REF_MORE", "REF_KINDS", "LIM_XY", "LIM_Z", "ARMED")
 )
@@ -219,7 +220,9 @@ def put_reference(q: np.ndarray, r: Reference, lxy: ShaperLimits, lz: ShaperLimi
     """Write the reference ``r`` into parameter row ``q``: its targets and kinds, and the
     shaper limits it flies under (its own, else ``lxy`` and ``lz``: Cascade.limits_for)."""
     lxy, lz = r.limits_xy or lxy, r.limits_z or lz
+    ly = r.limits_y or lxy
     q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
+    q[LIM_Y : LIM_Y + 5] = (ly.vel_up, ly.vel_dn, ly.acc_max, ly.k, ly.w_f)
     # REF_MORE, REF_KINDS, LIM_XY and LIM_Z lie end to end: one assignment
     q[REF_MORE:ARMED] = (r.phi, r.theta, r.vx, r.vy, r.vz, r.thrust, r.psi_rate,
                          r.xy, r.z_mode, r.yaw,
@@ -489,10 +492,10 @@ def _position(s, p, t):
                 _shaper_advance(s, SHAPER + 10, p[rm + 4], dt, p, LIM_Z)
             if xy_kind == 0:
                 _shaper_update(s, 0, p[REF], dt, p, LIM_XY, p[rm + 2])
-                _shaper_update(s, 1, p[REF + 1], dt, p, LIM_XY, p[rm + 3])
+                _shaper_update(s, 1, p[REF + 1], dt, p, LIM_Y, p[rm + 3])
             elif xy_kind == 1:
                 _shaper_advance(s, SHAPER, p[rm + 2], dt, p, LIM_XY)
-                _shaper_advance(s, SHAPER + 5, p[rm + 3], dt, p, LIM_XY)
+                _shaper_advance(s, SHAPER + 5, p[rm + 3], dt, p, LIM_Y)
     else:
         for j in range(3):
             b = SHAPER + 5 * j

@@ -73,6 +73,9 @@ class Reference:
     yaw: Yaw = Yaw.ANGLE
     limits_xy: ShaperLimits | None = None
     limits_z: ShaperLimits | None = None
+    # y's own limits when a mode sets them apart from x's (GUIDED's move along a line, each
+    # axis at its share of the speed); None: the same as x. Whoever sets limits_xy sets it.
+    limits_y: ShaperLimits | None = None
 
     @property
     def positional(self) -> bool:
@@ -173,7 +176,7 @@ class Cascade:
         """The limits each axis's shaper flies under ``ref``."""
         lxy, _, lz = self.shaper_limits
         lxy = ref.limits_xy or lxy
-        return lxy, lxy, ref.limits_z or lz
+        return lxy, ref.limits_y or lxy, ref.limits_z or lz
 
     @property
     def shaped_reference(self) -> tuple[float, float, float]:
@@ -188,17 +191,17 @@ class Cascade:
         a_x, a_y = hover_acceleration(x)
         if lim.shaping:
             if dt > 0.0:
-                lx, _, lz = self.limits_for(ref)
+                lx, ly, lz = self.limits_for(ref)
                 if ref.z_mode is Z.POSITION:
                     sz.update(ref.z, dt, lz, ref.vz)
                 elif ref.z_mode is Z.VELOCITY:
                     sz.update_velocity(ref.vz, dt, lz)
                 if ref.xy is XY.POSITION:
                     sx.update(ref.x, dt, lx, ref.vx)
-                    sy.update(ref.y, dt, lx, ref.vy)
+                    sy.update(ref.y, dt, ly, ref.vy)
                 elif ref.xy is XY.VELOCITY:
                     sx.update_velocity(ref.vx, dt, lx)
-                    sy.update_velocity(ref.vy, dt, lx)
+                    sy.update_velocity(ref.vy, dt, ly)
         else:
             sz.reset(ref.z)
             sx.reset(ref.x)
@@ -211,9 +214,9 @@ class Cascade:
             de_x, de_y = x[6] - sx.v, x[7] - sy.v
             s = leash_scale(e_x, de_x, e_y, de_y, g, lim.leash)
             if s < 1.0:
-                lx = self.limits_for(ref)[0]
+                lx, ly, _ = self.limits_for(ref)
                 sx.shift((1.0 - s) * e_x, (1.0 - s) * de_x, lx)
-                sy.shift((1.0 - s) * e_y, (1.0 - s) * de_y, lx)
+                sy.shift((1.0 - s) * e_y, (1.0 - s) * de_y, ly)
         q_x = q_y = q_z = dq_x = dq_y = 0.0
         if lim.comp_xy or lim.comp_z or lim.comp_att:
             obs = self._compensator()

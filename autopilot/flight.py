@@ -242,14 +242,14 @@ class FlightController:
         ref = self.ref
         self._set_position_reference(x[0], x[1], GROUND_REFERENCE, x[5])
         self.sim.cascade.reset(x[0], x[1], GROUND_REFERENCE)
-        ref.limits_xy = ref.limits_z = None
+        ref.limits_xy = ref.limits_y = ref.limits_z = None
 
     def hold_position(self, limits_xy: ShaperLimits | None = None) -> tuple[float, float, float]:
         """Brake from the vehicle's motion and hold where it stops (BRAKE, LOITER, a GUIDED
         with nothing to do); returns that point."""
         x = self.state
         ref = self.ref
-        ref.limits_xy, ref.limits_z = limits_xy, None
+        ref.limits_xy, ref.limits_y, ref.limits_z = limits_xy, None, None
         stop = self.sim.cascade.stop_here(x, ref)
         self._set_position_reference(stop[0], stop[1], max(stop[2], 0.0), x[5])
         return stop

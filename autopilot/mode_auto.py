@@ -269,7 +269,7 @@ class Auto(FlightMode):
         leg.lim = self._leg_limits(leg.u)
         self._leg = leg
         ref.xy, ref.z_mode = XY.POSITION, Z.POSITION
-        ref.limits_xy = ref.limits_z = None
+        ref.limits_xy = ref.limits_y = ref.limits_z = None
         d = math.hypot(target[0] - start[0], target[1] - start[1])
         if d > 2.0 and self._roi is None:  # WP_YAW_BEHAVIOR 2: face the next waypoint
             ref.yaw, ref.psi = Yaw.ANGLE, math.atan2(target[1] - start[1], target[0] - start[0])

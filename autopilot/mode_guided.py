@@ -3,7 +3,9 @@
 How each setpoint becomes the reference that eq. (6) tracks (``cascade.Reference``):
 
 - position: the shaper's target (XY and Z POSITION); the shaped reference moves to it at
-  WPNAV_SPEED horizontally, WPNAV_SPEED_UP and _DN vertically, POS_ACC_MAX;
+  WPNAV_SPEED horizontally, as a vector: each horizontal axis at its share of the speed and
+  of POS_ACC_MAX along the line to the target, so the two arrive together and a diagonal is
+  no faster than a move along an axis; WPNAV_SPEED_UP and _DN vertically;
 - velocity: the shaper's velocity command (VELOCITY), reached at POS_ACC_MAX and capped by
   the same speeds; the position follows;
 - acceleration: integrated into the velocity command each update, within the same caps; a
@@ -33,6 +35,7 @@ from quad_sitl.autopilot.shaping import ShaperLimits
 from quad_sitl.sitl.dynamics import MODEL_TILT_MAX
 
 FOLLOW_SPEED = 0.5  # m/s: slower than this, a heading that follows travel stays as it is
+LINE_FLOOR = 0.05  # the least share of the speed an axis gets on a line (it still holds)
 
 
 def _finite(*values: float) -> bool:
@@ -73,6 +76,26 @@ class Guided(FlightMode):
 
     def _xy_limits(self):
         return None if self.speed is None else self.fc.xy_limits(self.speed)
+
+    def _line_limits(self, target) -> tuple[ShaperLimits | None, ShaperLimits | None]:
+        """(x's, y's) limits for a move to ``target`` [m, NWU] from the shaped reference:
+        the horizontal speed and acceleration split along the line, so the vector speed stays
+        within it (each axis shaped alone would reach it on both: 1.41 times it diagonally).
+        A share never falls below LINE_FLOOR of the whole, so each axis still holds itself."""
+        sx, sy, _ = self.fc.sim.cascade.shapers
+        dx, dy = target[0] - sx.r, target[1] - sy.r
+        d = math.hypot(dx, dy)
+        if d < 0.01:
+            return self._xy_limits(), None
+        lim = self.fc.sim.cascade.limits
+        speed = self.speed if self.speed is not None else lim.vel_xy
+        acc = self.fc.params["POS_ACC_MAX"]
+
+        def share(c: float) -> ShaperLimits:
+            c = max(abs(c) / d, LINE_FLOOR)
+            return ShaperLimits(speed * c, speed * c, acc * c)
+
+        return share(dx), share(dy)
 
     def _z_limits(self) -> ShaperLimits | None:
         """The vertical shaper's limits with DO_CHANGE_SPEED's climb or descent speed, or
@@ -157,6 +180,9 @@ class Guided(FlightMode):
         elif not accelerating:
             self._vel = velocity or (0.0, 0.0, 0.0)
         ref.limits_xy, ref.limits_z = self._xy_limits(), self._z_limits()
+        ref.limits_y = None
+        if position is not None and velocity is None:
+            ref.limits_xy, ref.limits_y = self._line_limits(position)
         self._acc = acceleration or (0.0, 0.0, 0.0)
         if position is not None:
             ref.x, ref.y, ref.z = position
@@ -271,6 +297,8 @@ class Guided(FlightMode):
             self.speed = speed
         ref = self.fc.ref
         ref.limits_xy, ref.limits_z = self._xy_limits(), self._z_limits()
+        if self.submode == "pos":
+            ref.limits_xy, ref.limits_y = self._line_limits((ref.x, ref.y))
         return True, ""
 
     # --- the mode's update ----------------------------------------------------------------

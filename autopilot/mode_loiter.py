@@ -88,14 +88,14 @@ class Loiter(FlightMode):
             if ref.xy is not XY.VELOCITY:
                 fc.sim.cascade.start_from(fc.state, vertical=False)
             ref.xy, ref.vx, ref.vy = XY.VELOCITY, vx, vy
-            ref.limits_xy = fc.xy_limits(speed, acc)
+            ref.limits_xy, ref.limits_y = fc.xy_limits(speed, acc), None
             self._released_at, self._braking = None, False
             return
         if ref.xy is XY.VELOCITY and not self._braking:
             if self._released_at is None:
                 self._released_at = fc.t
                 ref.vx = ref.vy = 0.0  # the sticks centred: coast, then brake
-                ref.limits_xy = fc.xy_limits(speed, 1e-3)
+                ref.limits_xy, ref.limits_y = fc.xy_limits(speed, 1e-3), None
             elif fc.t - self._released_at >= p["LOIT_BRK_DELAY"]:
                 self._braking = True
                 brake = fc.xy_limits(speed, p["LOIT_BRK_ACCEL"] / 100.0)

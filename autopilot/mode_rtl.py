@@ -68,7 +68,7 @@ class Rtl(FlightMode):
         if self.phase == "climb" and x[2] >= ref.z - ARRIVED_M:
             self.phase = "return"
             speed = (p["RTL_SPEED"] or p["WPNAV_SPEED"]) / 100.0
-            ref.limits_xy = fc.xy_limits(speed)
+            ref.limits_xy, ref.limits_y = fc.xy_limits(speed), None
             ref.x, ref.y = self._target[0], self._target[1]
             ref.xy, ref.yaw = XY.POSITION, Yaw.ANGLE
         elif self.phase == "return":

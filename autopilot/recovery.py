@@ -41,15 +41,16 @@ def tracking_time(g: Gains, lim: Limits, af: Airframe) -> float:
     return 6.0 / slowest
 
 
-def convergence_bound(cascade: Cascade, target: Sequence[float]) -> float:
+def convergence_bound(cascade: Cascade, target: Sequence[float], ref=None) -> float:
     """An upper bound [s] on how long the vehicle takes, from now, to be within
     ``POSITION_TOLERANCE`` of ``target`` (x, y, z [m], NWU) and within ``SPEED_TOLERANCE`` of
     rest, given the cascade's shaped reference now, on the nominal airframe without
-    disturbance. Call it right after an entry into position control."""
+    disturbance, under the limits ``ref`` (a ``cascade.Reference``) sets, or the cascade's.
+    Call it right after an entry into position control."""
     lim = cascade.limits
+    limits = cascade.limits_for(ref) if ref is not None else cascade.shaper_limits
     shaper = max(
-        s.arrival_bound(t, sl)
-        for s, t, sl in zip(cascade.shapers, target, cascade.shaper_limits, strict=True)
+        s.arrival_bound(t, sl) for s, t, sl in zip(cascade.shapers, target, limits, strict=True)
     )
     return shaper + tracking_time(cascade.gains, lim, cascade.airframe)
 

@@ -270,3 +270,19 @@ def test_outside_guided_the_position_target_is_the_shaped_reference():
     sx, sy, sz = h.fc.sim.cascade.shapers
     assert (pt.x, pt.y, pt.z) == pytest.approx((sx.r, -sy.r, -sz.r), abs=0.01)
     assert pt.type_mask != 0
+
+
+@pytest.mark.parametrize("north, east", [(40.0, 0.0), (28.3, 28.3), (34.6, -20.0)])
+def test_the_speed_limit_holds_as_a_vector_in_any_direction(north, east):
+    """Issue 25, item 8: each horizontal axis was shaped to WPNAV_SPEED on its own, so a
+    diagonal 40 m move peaked at 12.6 m/s with WPNAV_SPEED 10 m/s. Along a line each axis
+    now gets its share, and the two arrive together."""
+    h = Harness()
+    h.take_off(10.0)
+    sp(h, 0x0DF8, pos=(north, east, -10.0))
+    peak = 0.0
+    for _ in range(400):
+        h.run(0.05)
+        peak = max(peak, math.hypot(*ned_velocity(h)[:2]))
+    assert 9.5 < peak <= 10.1
+    assert ned_position(h)[:2] == pytest.approx((north, east), abs=0.1)

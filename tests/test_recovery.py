@@ -61,7 +61,7 @@ def assert_converges_by_bound(fc: FlightController, hold: float = 2.0) -> float:
     """Fly to the convergence bound computed now, then check the vehicle stays converged for
     ``hold`` seconds (checked every 20 ms); returns the bound."""
     ref = fc.sim.reference
-    bound = convergence_bound(fc.sim.cascade, (ref.x, ref.y, ref.z))
+    bound = convergence_bound(fc.sim.cascade, (ref.x, ref.y, ref.z), ref)
     run(fc, bound)
     assert fc.armed, "the vehicle disarmed (a fault) instead of converging"
     for _ in range(round(hold / 0.02)):

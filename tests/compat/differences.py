@@ -37,12 +37,4 @@ DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
     },
     "do_after_jump": {"final_land_reported": FINAL_LAND},
     "partial_write_in_auto": {"final_land_reported": FINAL_LAND},
-    "diagonal_speed": {
-        "over_the_limit_by_10pct": (
-            "open",
-            "issue 25, item 8: GUIDED's position target is shaped per axis, so a diagonal move "
-            "reaches WPNAV_SPEED on each axis (up to 1.41 times it); the fix is a straight "
-            "leg as AUTO flies, which the recovery bound (docs/recovery.md) must then cover",
-        )
-    },
 }

@@ -272,6 +272,10 @@ def kills(state: Path, rounds: int = 8, seed: int = 1) -> dict:
     file = state / "quad-sitl-sys1.parm"
     value, intact, lost = 20.0, 0, []
     for _ in range(rounds):
+        if value > 900.0:
+            # POS_Z_KP's range ends at 1000: a round that walked into it would send only
+            # refused values, none of which can be the one saved
+            value = 20.0
         port = free_udp_port()
         proc = start_vehicle(state, port)
         m = connect(port)

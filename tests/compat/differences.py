@@ -28,12 +28,13 @@ DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
         )
     },
     "auto_do_jump": {
+        "final_land_reported": FINAL_LAND,
         "said_mission_complete": (
             "deliberate",
             'quad-sitl also says "Mission complete" when the last item is done (its own '
             "tests and MAVProxy users wait for it); ArduCopter ends a mission that lands "
             "with the disarm alone",
-        )
+        ),
     },
     "do_after_jump": {"final_land_reported": FINAL_LAND},
     "partial_write_in_auto": {"final_land_reported": FINAL_LAND},

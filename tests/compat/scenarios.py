@@ -219,17 +219,9 @@ def auto_do_jump(v):
     ack = v.upload_mission(items)
     fly_up(v, 5.0)
     start = len(v.texts)
-    reached = []
-    v.master.mav.command_long_send(v.system, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0)  # AUTO
-    end = v.sim_time + 150
-    while v.armed or v.mode != "AUTO":
-        msg = v._pump()
-        is_reached = msg is not None and msg.get_type() == "MISSION_ITEM_REACHED"
-        if is_reached and (not reached or reached[-1] != msg.seq):
-            reached.append(msg.seq)
-        if v.sim_time > end:
-            break
-    return {"upload": ack, "reached": reached, "disarmed": not v.armed, "mode": v.mode,
+    reached = _reached_in_auto(v, timeout=150)
+    return {"upload": ack, "reached": [s for s in reached if s != 5],
+            "final_land_reported": 5 in reached, "disarmed": not v.armed, "mode": v.mode,
             "said_mission_complete": said(v, "Mission complete", start)}  # fmt: skip
 
 

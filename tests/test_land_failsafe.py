@@ -17,9 +17,9 @@ from quad_sitl.autopilot.fence import ALT_MAX, CIRCLE, POLYGON
 from quad_sitl.autopilot.land_detector import MAYBE_S, TRIGGER_S, LandDetector
 
 from tests.mavlink_harness import Harness, M
+from tests.test_pilot import hold  # the sticks at 10 Hz, as MAVProxy's rc module
 
 STABILIZE, ALT_HOLD, GUIDED, LOITER, RTL, LAND, BRAKE = 0, 2, 4, 5, 6, 9, 17
-IGNORE = 65535
 DT = 0.02  # s, the mode rate the detector runs at
 
 # --- the detector alone ----------------------------------------------------------------------
@@ -87,19 +87,6 @@ def test_fence_names_read_as_ardupilots():
 
 
 # --- flown over MAVLink ----------------------------------------------------------------------
-
-
-def rc(h, throttle=1500, ch5=IGNORE, roll=1500, pitch=1500, yaw=1500):
-    chans = [roll, pitch, throttle, yaw, ch5, IGNORE, IGNORE, IGNORE] + [0] * 10
-    h.send(h.mav.rc_channels_override_encode(1, 1, *chans))
-
-
-def hold(h, seconds, **sticks):
-    msgs = []
-    for _ in range(round(seconds / 0.1)):
-        rc(h, **sticks)
-        msgs += h.run(0.1)
-    return msgs
 
 
 def gcs_heartbeat(h):

@@ -159,6 +159,175 @@ def test_requests_from_another_origin_or_host_are_refused(view):
     assert v.proc.poll() is None
 
 
+def _get(port: int, *headers: tuple[str, str], path: str = "/") -> tuple[int, str]:
+    """A GET with exactly these headers (Host among them, or none), by http.client."""
+    import http.client
+
+    c = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+    try:
+        c.putrequest("GET", path, skip_host=True, skip_accept_encoding=True)
+        for name, value in headers:
+            c.putheader(name, value)
+        c.endheaders()
+        r = c.getresponse()
+        return r.status, r.read().decode(errors="replace")
+    finally:
+        c.close()
+
+
+async def _ws_as(port: int, host: str, origin: str | None):
+    """A websocket handshake that says Host ``host`` and Origin ``origin``, to 127.0.0.1:port
+    (a page on a name that DNS rebound to loopback sends exactly these)."""
+    import socket
+
+    sock = socket.create_connection(("127.0.0.1", port), timeout=5)
+    return await ws_connect(f"ws://{host}/ws", sock=sock, origin=origin)
+
+
+def test_a_host_or_origin_that_only_starts_with_a_loopback_name_is_refused(view):
+    """Issue 26, item 1: DNS rebinding. A Host is one of this server's names exactly."""
+    v = view(free_udp_port())
+    p = v.port
+    for host in (f"127.0.0.1.evil.example:{p}", f"localhost.evil.example:{p}",
+                 f"localhost:{p}.evil.example", f"127.0.0.1:{p + 1}", "127.0.0.1",
+                 f"LOCALHOST.:{p}", f"[::1]x:{p}", f"::1:{p}"):  # fmt: skip
+        status, body = _get(p, ("Host", host))
+        assert status == 403 and "not mine" in body, (host, status, body)
+    for host in (f"127.0.0.1:{p}", f"localhost:{p}", f"[::1]:{p}", f"LocalHost:{p}"):
+        assert _get(p, ("Host", host))[0] == 200, host
+
+    async def handshakes():
+        for host in (f"127.0.0.1.evil.example:{p}", f"localhost.evil.example:{p}"):
+            with pytest.raises(InvalidStatus, match="403"):
+                await _ws_as(p, host, f"http://{host}")
+        for origin in (f"http://localhost.evil.example:{p}", f"http://127.0.0.1:{p + 1}",
+                       f"https://127.0.0.1:{p}", f"http://127.0.0.1:{p}/x", "null"):  # fmt: skip
+            with pytest.raises(InvalidStatus, match="403"):
+                await _ws_as(p, f"127.0.0.1:{p}", origin)
+        # The same list for both: a page on localhost may open the socket on 127.0.0.1.
+        ws = await _ws_as(p, f"127.0.0.1:{p}", f"http://localhost:{p}")
+        assert json.loads(await ws.recv())["hello"]
+        await ws.close()
+
+    asyncio.run(handshakes())
+    assert v.proc.poll() is None
+
+
+def test_allow_remote_serves_the_names_it_is_given_and_no_others(view):
+    v = view(free_udp_port(), "--allow-remote", "quad.example", "--allow-remote", "10.1.2.3")
+    p = v.port
+    assert _get(p, ("Host", f"quad.example:{p}"))[0] == 200
+    assert _get(p, ("Host", f"10.1.2.3:{p}"))[0] == 200
+    assert _get(p, ("Host", f"127.0.0.1:{p}"))[0] == 200
+    for host in (f"quad.example.evil.example:{p}", f"10.1.2.3.evil.example:{p}", f"evil:{p}"):
+        assert _get(p, ("Host", host))[0] == 403, host
+
+    async def handshakes():
+        ws = await _ws_as(p, f"quad.example:{p}", f"http://quad.example:{p}")
+        assert json.loads(await ws.recv())["hello"]
+        await ws.close()
+        with pytest.raises(InvalidStatus, match="403"):
+            await _ws_as(p, f"quad.example:{p}", f"http://quad.example.evil.example:{p}")
+
+    asyncio.run(handshakes())
+
+
+def test_two_host_headers_get_400_and_the_server_stays_up(view):
+    """Issue 26, item 2 (it was HTTP 500 and a traceback)."""
+    v = view(free_udp_port())
+    p = v.port
+    status, body = _get(p, ("Host", f"127.0.0.1:{p}"), ("Host", f"127.0.0.1:{p}"))
+    assert status == 400 and "2 Host headers" in body
+    status, _ = _get(p, ("Host", f"127.0.0.1:{p}"), ("Host", "evil.example"))
+    assert status == 400
+    assert _get(p)[0] == 400  # none at all
+    status, body = _get(
+        p, ("Host", f"127.0.0.1:{p}"), ("Origin", f"http://127.0.0.1:{p}"),
+        ("Origin", "http://evil.example"), ("Connection", "Upgrade"), ("Upgrade", "websocket"),
+        ("Sec-WebSocket-Version", "13"), ("Sec-WebSocket-Key", "dGhlIHNhbXBsZSBub25jZQ=="),
+        path="/ws",
+    )  # fmt: skip
+    assert status == 400 and "more than one Origin" in body
+    assert _get(p, ("Host", f"127.0.0.1:{p}"))[0] == 200
+    assert v.proc.poll() is None
+
+
+def _masked_text(text: str) -> bytes:
+    """One client-to-server websocket text frame (RFC 6455: clients mask), unfragmented."""
+    payload = text.encode()
+    mask = os.urandom(4)
+    n = len(payload)
+    head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + n.to_bytes(2))
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+@pytest.mark.slow
+def test_a_page_that_stops_reading_never_holds_up_another_and_is_closed(view):
+    """Issue 26, item 3: the server awaited each page's send in turn, so one page that stopped
+    reading froze every other once its socket filled. The stalled page is a real TCP peer that
+    did the handshake with a small receive buffer and then reads nothing, while it asks for
+    poles and margins 20 times a second (each answer 2 KB) as a page whose tab was frozen
+    mid-edit might."""
+    import base64
+    import socket
+    import threading
+
+    v = view(free_udp_port())
+    p = v.port
+    stalled = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
+    stalled.connect(("127.0.0.1", p))
+    key = base64.b64encode(os.urandom(16)).decode()
+    stalled.sendall(
+        (
+            f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nOrigin: http://127.0.0.1:{p}\r\n"
+            "Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\n"
+            f"Sec-WebSocket-Key: {key}\r\n\r\n"
+        ).encode()
+    )
+    done = threading.Event()
+    asked = []
+
+    def ask() -> None:
+        stalled.settimeout(0.2)
+        while not done.wait(0.05):
+            try:
+                stalled.sendall(_masked_text(json.dumps({"id": len(asked), "op": "analyse",
+                                                         "values": {"POS_X_KP": 5}})))  # fmt: skip
+                asked.append(1)
+            except TimeoutError:  # the server stopped reading it: its own requests wait
+                continue
+            except OSError:  # closed by the server
+                return
+
+    async def healthy(seconds: float) -> tuple[list[float], int]:
+        gaps, last, n = [], None, 0
+        async with ws_connect(f"ws://127.0.0.1:{p}/ws", origin=f"http://127.0.0.1:{p}") as ws:
+            await ws.recv()
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                await asyncio.wait_for(ws.recv(), 2.0)  # a 2 s freeze fails here
+                now = time.monotonic()
+                if last is not None:
+                    gaps.append(now - last)
+                last, n = now, n + 1
+        return gaps, n
+
+    asker = threading.Thread(target=ask, daemon=True)
+    asker.start()
+    try:
+        gaps, n = asyncio.run(healthy(12.0))
+    finally:
+        done.set()
+        asker.join(5)
+        stalled.close()
+    assert len(asked) > 30
+    assert n > 12 * 15 and max(gaps) < 0.5, (n, max(gaps))  # frames at 25 Hz throughout
+    v.stop()
+    err = v.proc.stderr.read()
+    assert "read nothing for 5 s; closed it" in err, err
+
+
 def test_a_master_off_loopback_is_refused_without_allow_remote():
     out = subprocess.run(
         cli_command("view", "--master", "udpin:0.0.0.0:14570"),

@@ -38,8 +38,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--allow-remote",
-        action="store_true",
-        help="serve on every interface, not only loopback (anyone who reaches it can fly)",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="serve on every interface, to browsers that reach this machine by NAME (a host "
+        "name or address; repeatable). Anyone who reaches it can fly",
     )
     p.add_argument(
         "--signing-key",
@@ -65,6 +68,9 @@ def cmd_view(args: argparse.Namespace) -> int:
         raise InputError(f"--port must be in 0..65535, got {args.port}")
     if not args.allow_remote and not _loopback_master(args.master):
         raise InputError(f"--master {args.master}: not a loopback address (add --allow-remote)")
+    for name in args.allow_remote:
+        if not name or (any(c in name for c in "/:@ ") and not _ipv6(name)):
+            raise InputError(f"--allow-remote {name!r}: give a host name or an address")
     key = read_key_file(args.signing_key) if args.signing_key else None
     airframe = load_airframe(args.airframe) if args.airframe else Airframe()
     try:
@@ -72,7 +78,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise InputError(f"--master {args.master}: cannot open: {exc}") from None
     host = "0.0.0.0" if args.allow_remote else "127.0.0.1"
-    server = ViewServer(station, host, args.port, args.allow_remote, airframe)
+    server = ViewServer(station, host, args.port, tuple(args.allow_remote), airframe)
     return asyncio.run(_serve(server, args.master))
 
 
@@ -87,9 +93,20 @@ async def _serve(server, master: str) -> int:
         exc = task.exception()
         raise InputError(f"quad-sitl view: cannot serve on port {server.port}: {exc}")
     print(f"quad-sitl view: {server.url} (MAVLink on {master})", flush=True)
+    for url in server.remote_urls:
+        print(f"quad-sitl view: also {url}", flush=True)
     with contextlib.suppress(asyncio.CancelledError):
         await task
     return 0
+
+
+def _ipv6(name: str) -> bool:
+    import ipaddress
+
+    try:
+        return ipaddress.ip_address(name.strip("[]")).version == 6
+    except ValueError:
+        return False
 
 
 def _loopback_master(master: str) -> bool:

@@ -7,9 +7,16 @@ plotted rows the page has not yet had, the station's state and its new events. U
 requests (``{"id", "op", ...}``), each answered ``{"reply": id, "ok", "text"}``: the station's
 MAVLink requests, and ``analyse`` (poles and margins of gains not yet sent, ``view_gains``).
 
-Loopback only unless ``--allow-remote``: a request whose Host is not a loopback name is
-refused (a DNS-rebinding page cannot reach it), and the websocket takes only connections whose
-Origin is the page's own, so another site open in the same browser cannot fly the vehicle.
+Who may reach it: a request's one Host header must name this server exactly, as one of the
+loopback names (127.0.0.1, ::1, localhost) or a name ``--allow-remote`` gave, with its port;
+anything else is refused (403), so a page on another name, rebound by DNS to 127.0.0.1, is
+not served. The websocket also needs one Origin, ``http://`` and a name of the same list with
+the same port, so another site open in the same browser cannot fly the vehicle through the
+station (which holds the signing key: signing cannot protect the vehicle from its own station).
+
+Each page has its own sender: frames are built when that page's sender is free, so a page that
+reads slowly gets fewer, larger frames (at most one waits), and a page that stops reading for
+``STALL_S`` is closed and said on stderr. No page waits for another.
 """
 
 from __future__ import annotations
@@ -20,7 +27,11 @@ import http
 import json
 import math
 import mimetypes
+import socket
+import sys
+from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from quad_sitl.autopilot.params import SPECS
 from quad_sitl.sitl.airframe import Airframe
@@ -35,7 +46,10 @@ from websockets.http11 import Request, Response
 STATIC = Path(__file__).with_name("view_static")
 FRAME_HZ = 25.0  # frames a second to each page (the page draws each: 20 is the least asked)
 TRACK_EVERY = 10  # frames between two sends of the whole track
-LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")  # Host names always served
+STALL_S = 5.0  # s a page may leave a frame unread before it is closed
+REPLY_QUEUE = 32  # answers waiting for one page before its requests wait in its socket
+SEND_BUFFER = 16 * 1024  # bytes: each page's kernel send buffer and its transport's high mark
 FILES = {  # URL path -> file under view_static/: nothing else is served
     "/": "index.html",
     "/view.js": "view.js",
@@ -45,28 +59,55 @@ FILES = {  # URL path -> file under view_static/: nothing else is served
 }
 
 
+@dataclass(eq=False)
+class Page:
+    """One connected page: what it has been sent, and its own sender's queue."""
+
+    ws: ServerConnection
+    replies: asyncio.Queue = field(default_factory=lambda: asyncio.Queue(REPLY_QUEUE))
+    wake: asyncio.Event = field(default_factory=asyncio.Event)
+    frame_due: bool = False  # a frame is owed; it is built when the sender is free
+    sent: tuple | None = None  # (epoch, pos_count, att_count, event_count) sent so far
+    frames: int = 0  # frames sent
+    coalesced: int = 0  # frames folded into a later one because the page read slowly
+
+
 class ViewServer:
-    """The page's server for one station; ``run`` serves until cancelled."""
+    """The page's server for one station; ``run`` serves until cancelled.
+
+    ``remote_names``: host names (or addresses) by which other machines reach this one; with
+    any, the server listens on every interface and serves them besides the loopback names."""
 
     def __init__(
         self,
         station: Station,
         host: str = "127.0.0.1",
         port: int = 8765,
-        allow_remote: bool = False,
+        remote_names: tuple[str, ...] = (),
         airframe: Airframe | None = None,
+        stall_s: float = STALL_S,
     ) -> None:
         self.station = station
         self.host, self.port = host, port
-        self.allow_remote = allow_remote
+        self.names = frozenset(LOOPBACK_NAMES) | {_bare(n) for n in remote_names}
         self.airframe = airframe or Airframe()
-        self.clients: set[ServerConnection] = set()
+        self.stall_s = stall_s
+        self.pages: set[Page] = set()
         self.ready = asyncio.Event()  # set once listening; self.port is then the real port
 
     @property
     def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
+        host = "127.0.0.1" if self.host == "0.0.0.0" else self.host
+        host = f"[{host}]" if ":" in host else host
         return f"http://{host}:{self.port}/"
+
+    @property
+    def remote_urls(self) -> list[str]:
+        """The page's address on each name ``--allow-remote`` gave."""
+        return [
+            f"http://{f'[{n}]' if ':' in n else n}:{self.port}/"
+            for n in sorted(self.names - set(LOOPBACK_NAMES))
+        ]
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
@@ -78,6 +119,7 @@ class ViewServer:
                 self.port,
                 process_request=self._http,
                 max_size=64 * 1024,
+                write_limit=SEND_BUFFER,
                 compression=None,
             ) as server:
                 self.port = server.sockets[0].getsockname()[1]
@@ -89,14 +131,20 @@ class ViewServer:
     # --- HTTP -------------------------------------------------------------------------------
 
     def _http(self, connection: ServerConnection, request: Request) -> Response | None:
-        host = request.headers.get("Host", "")
-        if not self.allow_remote and not host.startswith(LOOPBACK_NAMES):
-            return _text(http.HTTPStatus.FORBIDDEN, f"refused: Host {host!r} is not loopback")
+        hosts = request.headers.get_all("Host")
+        if len(hosts) != 1:
+            return _text(http.HTTPStatus.BAD_REQUEST, f"refused: {len(hosts)} Host headers")
+        if not self._names_me(hosts[0]):
+            return _text(http.HTTPStatus.FORBIDDEN, f"refused: Host {hosts[0]!r} is not mine")
         path = request.path.split("?", 1)[0]
         if path == "/ws":
-            origin = request.headers.get("Origin")
-            if origin != f"http://{host}":
-                return _text(http.HTTPStatus.FORBIDDEN, f"refused: Origin {origin!r}")
+            origins = request.headers.get_all("Origin")
+            if len(origins) > 1:
+                return _text(http.HTTPStatus.BAD_REQUEST, "refused: more than one Origin")
+            if not origins or not self._same_origin(origins[0]):
+                return _text(
+                    http.HTTPStatus.FORBIDDEN, f"refused: Origin {(origins or [None])[0]!r}"
+                )
             return None  # go on with the websocket handshake
         name = FILES.get(path)
         if name is None:
@@ -113,20 +161,72 @@ class ViewServer:
         )
         return Response(200, "OK", headers, body)
 
+    def _names_me(self, host: str) -> bool:
+        """``host`` (a Host header) is one of this server's names, with its port."""
+        name, port = _split_host(host)
+        return name in self.names and port == self.port
+
+    def _same_origin(self, origin: str) -> bool:
+        try:
+            u = urlsplit(origin)
+            port = u.port if u.port is not None else 80
+        except ValueError:
+            return False
+        plain = not (u.path or u.query or u.fragment or u.username or u.password)
+        return u.scheme == "http" and plain and u.hostname in self.names and port == self.port
+
     # --- the websocket -------------------------------------------------------------------------
 
     async def _client(self, ws: ServerConnection) -> None:
-        ws.sent = None  # (epoch, pos_count, att_count, event_count) sent so far
-        ws.frames = 0
-        await ws.send(json.dumps(self._hello()))
-        self.clients.add(ws)
+        page = Page(ws)
+        sock = ws.transport.get_extra_info("socket")
+        if sock is not None:  # a fixed buffer: a page that stops reading holds little memory
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
+        page.replies.put_nowait(json.dumps(self._hello()))
+        page.wake.set()
+        sender = asyncio.create_task(self._sender(page))
+        self.pages.add(page)
         try:
             async for text in ws:
-                await ws.send(json.dumps(self._answer(text)))
+                await page.replies.put(json.dumps(self._answer(text)))  # waits if it reads none
+                page.wake.set()
         except ConnectionClosed:
             pass
         finally:
-            self.clients.discard(ws)
+            self.pages.discard(page)
+            sender.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await sender
+
+    async def _sender(self, page: Page) -> None:
+        """Everything this page is sent, in order: answers first, then the frame it is owed,
+        built now from what it has not yet had. A send that waits ``stall_s`` closes it."""
+        ws = page.ws
+        try:
+            while True:
+                await page.wake.wait()
+                page.wake.clear()
+                while not page.replies.empty():
+                    await self._send(page, page.replies.get_nowait())
+                if page.frame_due:
+                    page.frame_due = False
+                    await self._send(page, json.dumps(self._frame(page)))
+        except ConnectionClosed:
+            pass
+        except TimeoutError:
+            peer = ws.remote_address
+            print(
+                f"quad-sitl view: the page at {peer[0]}:{peer[1]} read nothing for "
+                f"{self.stall_s:g} s; closed it ({page.frames} frames sent, "
+                f"{page.coalesced} folded into later ones)",
+                file=sys.stderr,
+                flush=True,
+            )
+            ws.transport.abort()
+
+    async def _send(self, page: Page, text: str) -> None:
+        async with asyncio.timeout(self.stall_s):
+            await page.ws.send(text)
 
     def _hello(self) -> dict:
         return {
@@ -174,24 +274,26 @@ class ViewServer:
         next_at = loop.time()
         while True:
             self.station.poll()
-            for ws in list(self.clients):
-                with contextlib.suppress(ConnectionClosed):
-                    await ws.send(json.dumps(self._frame(ws)))
+            for page in self.pages:
+                if page.frame_due:  # its sender has not taken the last one yet
+                    page.coalesced += 1
+                page.frame_due = True
+                page.wake.set()
             next_at += period
             await asyncio.sleep(max(0.0, next_at - loop.time()))
 
-    def _frame(self, ws: ServerConnection) -> dict:
+    def _frame(self, page: Page) -> dict:
         st = self.station
-        epoch, pos, att, ev = ws.sent or (None, 0, 0, 0)
+        epoch, pos, att, ev = page.sent or (None, 0, 0, 0)
         reset = epoch != st.epoch
         if reset:
             pos, att = 0, 0
         new_pos = min(st.pos_count - pos, len(st.pos_rows)) if not reset else len(st.pos_rows)
         new_att = min(st.att_count - att, len(st.att_rows)) if not reset else len(st.att_rows)
         new_ev = min(st.event_count - ev, len(st.events))
-        ws.sent = (st.epoch, st.pos_count, st.att_count, st.event_count)
-        snap = st.snapshot(track=ws.frames % TRACK_EVERY == 0)  # the track is copied only then
-        ws.frames += 1
+        page.sent = (st.epoch, st.pos_count, st.att_count, st.event_count)
+        snap = st.snapshot(track=page.frames % TRACK_EVERY == 0)  # the track is copied only then
+        page.frames += 1
         frame = {
             "reset": reset,
             "pos": [_row(r) for r in list(st.pos_rows)[len(st.pos_rows) - new_pos :]],
@@ -200,6 +302,32 @@ class ViewServer:
             **snap,
         }
         return _json_safe(frame)
+
+
+def _bare(name: str) -> str:
+    """A host name as Host headers are compared: lower case, no IPv6 brackets."""
+    return name.strip().lower().removeprefix("[").removesuffix("]")
+
+
+def _split_host(host: str) -> tuple[str, int | None]:
+    """A Host header's name and port (80 when it gives none; None when it is malformed)."""
+    host = host.strip().lower()
+    if host.startswith("["):  # [v6]:port
+        name, sep, rest = host[1:].partition("]")
+        if not sep:
+            return "", None
+        port_text = rest.removeprefix(":") if rest.startswith(":") else ("" if not rest else "x")
+    elif host.count(":") == 1:
+        name, port_text = host.split(":")
+    elif ":" in host:  # an unbracketed v6 address is not a valid Host
+        return "", None
+    else:
+        name, port_text = host, ""
+    if not port_text:
+        return name, 80
+    if not port_text.isdigit() or len(port_text) > 5:
+        return name, None
+    return name, int(port_text)
 
 
 def _row(r: tuple[float, ...]) -> list[float | None]:

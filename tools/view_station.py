@@ -88,15 +88,22 @@ class Download:
     asked: float = 0.0  # wall s of the last request
 
 
+def brief(value: object, limit: int = 40) -> str:
+    """``repr(value)``, cut to ``limit`` characters: a refusal never echoes a page's whole
+    request back to it."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def check_setting(name: str, value: object) -> float:
     """``value`` as the number ``name`` takes; raises ``InputError`` saying the range when
     it is not a finite number inside it (the page checks the same before it sends)."""
     if name not in SETTABLE:
-        raise InputError(f"{name} cannot be set from the view")
+        raise InputError(f"{brief(name)} cannot be set from the view")
     spec = SPECS[name]
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError(
-            f"{name}: {value!r} is not a number (range {spec.minimum:g}..{spec.maximum:g})"
+            f"{name}: {brief(value)} is not a number (range {spec.minimum:g}..{spec.maximum:g})"
         )
     v = float(value)
     if not math.isfinite(v) or not spec.minimum <= v <= spec.maximum:
@@ -447,7 +454,7 @@ class Station:
             numbers = {name: n for n, name in mavutil.mode_mapping_acm.items()}
             number = numbers.get(str(req.get("mode", "")).upper())
             if number is None:
-                raise InputError(f"unknown mode {req.get('mode')!r}")
+                raise InputError(f"unknown mode {brief(req.get('mode'))}")
             self.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
             return f"mode {req['mode']}"
         if op == "takeoff":
@@ -462,7 +469,7 @@ class Station:
             return "mission and fence requested"
         if op == "step":
             return self._step(req)
-        raise InputError(f"unknown request {op!r}")
+        raise InputError(f"unknown request {brief(op)}")
 
     def _need_vehicle(self) -> None:
         if self.target is None or not self.connected:
@@ -471,7 +478,7 @@ class Station:
     def _step(self, req: dict) -> str:
         axis = req.get("axis")
         if axis not in AXES:
-            raise InputError(f"unknown axis {axis!r}")
+            raise InputError(f"unknown axis {brief(axis)}")
         limit = 50.0 if axis in ("x", "y", "z") else 1.0
         a = _number(req.get("amplitude"), f"{axis} step", -limit, limit)
         if a == 0:
@@ -558,7 +565,7 @@ def _trim(rows: deque, t: float) -> None:
 
 def _number(value: object, what: str, lo: float, hi: float) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InputError(f"{what}: {value!r} is not a number")
+        raise InputError(f"{what}: {brief(value)} is not a number")
     if not lo <= value <= hi:
         raise InputError(f"{what}: {value:g} is outside {lo:g}..{hi:g}")
     return float(value)

@@ -4,9 +4,21 @@
 own. One world clock paces them all: world tick k starts at ``wall0 + k·dt/speedup`` (``dt``
 the first vehicle's step), and at each world tick every vehicle is stepped as many of its own
 ticks as its clock owes (one, unless its SIM_RATE_HZ differs), so their clocks stay together at
-any speedup and each stays lockstep. Input is read between world ticks from every link, with
-the same per-link bound as one vehicle (``links.MAX_DATAGRAMS_PER_POLL``), so a flood on one
-vehicle's port cannot starve the others.
+any speedup and each stays lockstep.
+
+Input is read between world ticks from the links that are ready (one ``epoll`` over all of
+them, so a poll costs the same at N = 200 as at N = 1), and bounded by time, not by count: in
+one poll a vehicle handles messages for at most ``INPUT_SLICE_S`` (the message that crosses it
+finishes), and after spending ``s`` seconds it is not served again for ``s·(1/INPUT_SHARE - 1)``
+(its links leave the poll meanwhile). A flood of valid, expensive messages on one vehicle's
+links (PARAM_SETs, each saved to disk before it is acknowledged; mission uploads) takes at most
+``INPUT_SHARE`` of the loop and delays only that vehicle's input: what it has not handled waits
+in its socket, and what the kernel drops there was never acknowledged.
+
+When the fleet cannot keep its speedup it says so once, on every vehicle's STATUSTEXT and on
+stderr, with by how much, and again when it keeps up again (``server.PaceWatch``). The world
+clock then runs as fast as it can rather than owing the lost time for ever
+(``server.MAX_LAG_S``).
 
 One vehicle's failure is that vehicle's: an exception out of its tick or its input handling
 disarms it, says so on its links and on stderr, and stops it (no more ticks, no more
@@ -16,19 +28,34 @@ telemetry: its ground station sees it lost); the others fly on. A runaway (tilt 
 
 from __future__ import annotations
 
+import heapq
 import math
-import select
+import selectors
 import sys
 import time
 import traceback
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from quad_sitl.mavlink_io.server import MAX_CATCH_UP_TICKS, LoopStats, boot, ticks_due
+from quad_sitl.mavlink_io.server import (
+    MAX_CATCH_UP_TICKS,
+    LoopStats,
+    PaceWatch,
+    boot,
+    lag_rebase,
+    say_pace,
+    ticks_due,
+)
 from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
+INPUT_SLICE_S = 1e-3  # wall s of input work for one vehicle in one poll
+INPUT_SHARE = 0.25  # the most of the loop's wall time one vehicle's input may take
+READ_BATCH = 8  # datagrams read and parsed at a time, between two looks at the clock
+MIN_PAUSE_S = 2e-4  # shorter pauses are saved up: parking costs a system call per link
 
-@dataclass
+
+@dataclass(eq=False)  # hashed by identity: the poll keys on it
 class Member:
     """One vehicle of the fleet and its links."""
 
@@ -37,6 +64,10 @@ class Member:
     owed: float = 0.0  # s of simulated time its clock is behind the world's
     failed: str | None = None  # why it was stopped, once it was
     stats: LoopStats = field(default_factory=LoopStats)
+    pending: deque = field(default_factory=deque)  # (link, addr, msg) read, not yet handled
+    debt: float = 0.0  # wall s of input work not yet paid for by a pause
+    parked: bool = False  # its links are out of the poll for its pause
+    input_s: float = 0.0  # wall s spent on its input, in all
 
 
 class Fleet:
@@ -50,10 +81,17 @@ class Fleet:
             for link in m.links:
                 m.vehicle.add_link(link)
         self._owner = {link: m for m in self.members for link in m.links}
+        self._member_of = {id(m.vehicle): m for m in self.members}
         self.links = list(self._owner)
+        self._poller = selectors.DefaultSelector()  # epoll on Linux
+        for link in self.links:
+            self._poller.register(link, selectors.EVENT_READ, self._owner[link])
+        self._parked: list[tuple[float, int, Member]] = []  # heap by resume_at
+        self._backlog: set[Member] = set()  # members with messages read and not handled
         self.speedup = speedup
         self.dt = self.members[0].vehicle.fc.dt
         self.stats = LoopStats()
+        self.pace = PaceWatch(speedup, "Fleet clock")
         self.running = True
         self.world_tick = 0
 
@@ -62,16 +100,73 @@ class Fleet:
         return [m.vehicle for m in self.members]
 
     def poll(self, timeout: float) -> None:
-        """Wait up to ``timeout`` s for input and hand each message to its vehicle."""
-        if timeout > 0:
-            ready, _, _ = select.select(self.links, [], [], timeout)
+        """Wait up to ``timeout`` s for input and hand it to its vehicles, each within its
+        time bound (the module's docstring)."""
+        now = time.monotonic()
+        while self._parked and self._parked[0][0] <= now:
+            self._unpark(heapq.heappop(self._parked)[2])
+        if self._backlog:
+            timeout = 0.0
+        elif self._parked:
+            timeout = min(timeout, self._parked[0][0] - now)
+        ready: dict[Member, list] = {}
+        for key, _ in self._poller.select(max(timeout, 0.0)):
+            ready.setdefault(key.data, []).append(key.fileobj)
+        for m in self._backlog - ready.keys():
+            ready[m] = []
+        for m, links in ready.items():
+            self._serve(m, links)
+
+    def _serve(self, m: Member, links: list) -> None:
+        """``m``'s input in one poll: what it read before and has not handled, then its ready
+        links, READ_BATCH datagrams at a time, until INPUT_SLICE_S is spent or nothing is
+        left; then, once its input has cost enough, its links leave the poll for its pause."""
+        start = now = time.monotonic()
+        queue = m.pending
+        if m.failed is not None:  # drained, unparsed, for a stopped vehicle
+            for link in links:
+                link.discard()
+            queue.clear()
+            self._backlog.discard(m)
+            return
+        unread = list(links)  # links not yet read empty
+        end = start + INPUT_SLICE_S
+        while now < end and m.failed is None:
+            if not queue:
+                if not unread:
+                    break
+                for link in list(unread):
+                    queue.extend((link, addr, msg) for addr, msg in link.receive(READ_BATCH))
+                    if link.drained:
+                        unread.remove(link)
+                continue
+            link, addr, msg = queue.popleft()
+            self._guard(m, m.vehicle.handle, link, addr, msg)
+            now = time.monotonic()
+        spent = now - start
+        m.input_s += spent
+        m.debt += spent
+        if m.failed is not None:
+            queue.clear()
+        if queue:
+            self._backlog.add(m)
         else:
-            ready = self.links
-        for link in ready:
-            m = self._owner[link]
-            for addr, msg in link.receive():  # drained even for a stopped vehicle
-                if m.failed is None:
-                    self._guard(m, m.vehicle.handle, link, addr, msg)
+            self._backlog.discard(m)
+        pause = m.debt * (1.0 / INPUT_SHARE - 1.0)
+        if pause >= MIN_PAUSE_S:
+            m.debt = 0.0
+            m.parked = True
+            self._backlog.discard(m)  # what it has read waits with its links
+            for link in m.links:
+                self._poller.unregister(link)
+            heapq.heappush(self._parked, (now + pause, id(m), m))
+
+    def _unpark(self, m: Member) -> None:
+        m.parked = False
+        for link in m.links:
+            self._poller.register(link, selectors.EVENT_READ, m)
+        if m.pending:
+            self._backlog.add(m)
 
     def step(self, n: int = 1) -> None:
         """``n`` world ticks: every running vehicle advances by ``n·dt`` of its own time, in
@@ -108,7 +203,10 @@ class Fleet:
         stats.reset(0.0)
         next_report = wall0 + 1.0
         stats.last_start = None
-        boot(self.vehicles, lambda: self.running)
+        for h in boot(self.vehicles, lambda: self.running):  # handled in the first poll
+            m = self._member_of[id(h.vehicle)]
+            m.pending.append((h.link, h.addr, h.msg))
+            self._backlog.add(m)
         wall0 = time.monotonic()
         while self.running and (n_end is None or self.world_tick - tick0 < n_end):
             if paced:
@@ -139,10 +237,12 @@ class Fleet:
                 stats.ran(start, done, deadline if paced else None, period)
             now = time.monotonic()
             stats.busy_s += now - busy0
+            if paced:
+                wall0 = lag_rebase(now, wall0, self.world_tick - tick0, period, self.pace)
             if now >= next_report:
                 next_report = now + 1.0
                 world_t = (self.world_tick - tick0) * self.dt
-                summary = stats.summary(world_t)
+                summary = stats.summary(world_t, now)
                 summary["clock_err_ms"] = (
                     1e3 * (world_t - (now - wall0) * self.speedup) if paced else 0.0
                 )
@@ -150,9 +250,16 @@ class Fleet:
                     if m.failed is None:
                         m.vehicle.telemetry.load_percent = summary["load_pct"]
                         self._guard(m, m.vehicle.loop_report, summary)
+                if paced:
+                    lag = now - (wall0 + (self.world_tick - tick0) * period)
+                    said = self.pace.update(summary["speedup"], lag)
+                    if said is not None:
+                        running = [m.vehicle for m in self.members if m.failed is None]
+                        note = f" ({len(running)} vehicles running)"
+                        say_pace(running, said, self.pace.behind, note)
                 if every_second is not None:
                     every_second(self, summary)
-                stats.reset(world_t)
+                stats.reset(world_t, now)
 
     def _guard(self, m: Member, fn: Callable, *args):
         """``fn(*args)``, or None when it raised (and the vehicle is stopped)."""

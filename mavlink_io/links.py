@@ -124,6 +124,7 @@ class UdpLink:
         self.send_errors = 0
         self.last_send_error = ""
         self._next_sweep = 0.0  # monotonic s: when stale peers are next looked for
+        self.drained = True  # the last receive read the socket empty
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -150,13 +151,18 @@ class UdpLink:
                 self.send_errors += 1
                 self.last_send_error = errno.errorcode.get(exc.errno, str(exc))
 
-    def receive(self) -> list[tuple[tuple[str, int], object]]:
-        """Every message waiting (at most MAX_DATAGRAMS_PER_POLL datagrams), with its sender."""
+    def receive(
+        self, max_datagrams: int = MAX_DATAGRAMS_PER_POLL
+    ) -> list[tuple[tuple[str, int], object]]:
+        """Every message waiting (at most ``max_datagrams`` datagrams), with its sender;
+        ``drained`` says afterwards whether the socket was read empty."""
         out = []
-        for _ in range(MAX_DATAGRAMS_PER_POLL):
+        self.drained = False
+        for _ in range(max_datagrams):
             try:
                 data, addr = self.sock.recvfrom(4096)
             except BlockingIOError:
+                self.drained = True
                 break
             except OSError:  # ICMP port unreachable from an earlier send, on Linux
                 continue
@@ -180,6 +186,17 @@ class UdpLink:
                 continue
             out.extend((addr, m) for m in msgs)
         return out
+
+    def discard(self, max_datagrams: int = MAX_DATAGRAMS_PER_POLL) -> int:
+        """Read and drop up to ``max_datagrams`` datagrams unparsed (a stopped vehicle's)."""
+        for n in range(max_datagrams):
+            try:
+                self.sock.recvfrom(4096)
+            except BlockingIOError:
+                return n
+            except OSError:
+                continue
+        return max_datagrams
 
     def live_peers(self, now: float | None = None) -> int:
         now = time.monotonic() if now is None else now

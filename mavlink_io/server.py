@@ -20,16 +20,39 @@ from __future__ import annotations
 
 import math
 import select
+import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
 MAX_CATCH_UP_TICKS = 50  # ticks run back to back before input is polled again
+# Wall s a paced clock may owe. Beyond it the deadlines move on: a loop that cannot keep its
+# speedup runs as fast as it can, instead of owing the lost time for ever and racing later.
+MAX_LAG_S = 1.0
+BEHIND_LAG_S = 0.25  # wall s late, with a window below BEHIND_RATIO, before it is said
+BEHIND_RATIO = 0.9  # of the speedup asked
+CAUGHT_UP_S = 0.05  # wall s late or less: keeping up again
 BOOT_SAY_AFTER_S = 0.5  # wall s of compiling before the vehicle says it is compiling
+# Wall s a message sent during BOOT is kept for tick 0: longer than a warm boot (about 1.5 s)
+# and than MAVSDK's and QGroundControl's retries of a command (1.5 s and 3.6 s).
+BOOT_INPUT_MAX_AGE_S = 5.0
+BOOT_HELD_MAX = 1000  # messages kept from BOOT at most; the oldest go first
 COMPILING_TEXT = "Compiling the flight code (numba): a minute or two after an install"
+
+
+@dataclass
+class Held:
+    """A message read during BOOT, kept for tick 0."""
+
+    at: float  # wall s it was read
+    vehicle: MavlinkVehicle
+    link: object
+    addr: tuple[str, int]
+    msg: object
 
 
 @dataclass
@@ -63,8 +86,9 @@ class LoopStats:
                 self.periods.extend([share] * self.last_done)
         self.last_start, self.last_done = start, done
 
-    def summary(self, sim_now: float) -> dict[str, float]:
-        wall = max(time.monotonic() - self.wall0, 1e-9)
+    def summary(self, sim_now: float, now: float | None = None) -> dict[str, float]:
+        """The window's figures, up to wall ``now`` (default: this instant)."""
+        wall = max((time.monotonic() if now is None else now) - self.wall0, 1e-9)
         per = sorted(self.periods) or [0.0]
         late = sorted(self.late) or [0.0]
 
@@ -84,13 +108,54 @@ class LoopStats:
             "speedup": (sim_now - self.sim0) / wall,
         }
 
-    def reset(self, sim_now: float) -> None:
+    def reset(self, sim_now: float, now: float | None = None) -> None:
+        """A new window from wall ``now`` (default: this instant). A report passes its own
+        ``now``, so that time lost while it reports (or while the process was stopped in
+        it) falls in the next window instead of in none."""
         self.periods.clear()
         self.late.clear()
         self.overruns = 0
         self.busy_s = 0.0
         self.sim0 = sim_now
-        self.wall0 = time.monotonic()
+        self.wall0 = time.monotonic() if now is None else now
+
+
+@dataclass
+class PaceWatch:
+    """Whether a paced loop keeps the speedup asked: ``update`` at each report window returns
+    the words to say when it starts falling behind and when it keeps up again, else None.
+    The words fit one STATUSTEXT (50 characters)."""
+
+    target: float  # the speedup asked
+    name: str = "Clock"  # what falls behind: "Clock", "Fleet clock"
+    behind: bool = False
+    lost_s: float = 0.0  # wall s the deadlines were moved on by, in all (``lag_rebase``)
+
+    def update(self, achieved: float, lag_s: float) -> str | None:
+        if not math.isfinite(self.target):
+            return None
+        if not self.behind and lag_s > BEHIND_LAG_S and achieved < BEHIND_RATIO * self.target:
+            self.behind = True
+            return (
+                f"{self.name} behind: x{_speed(achieved)} of x{self.target:g}, {lag_s:.1f} s late"
+            )
+        if self.behind and lag_s <= CAUGHT_UP_S:
+            self.behind = False
+            return f"{self.name} keeps x{self.target:g} again, {self.lost_s:.1f} s lost"
+        return None
+
+
+def _speed(x: float) -> str:
+    return f"{x:.2f}" if x < 10 else f"{x:.0f}"
+
+
+def lag_rebase(now: float, wall0: float, k: int, period: float, pace: PaceWatch) -> float:
+    """``wall0`` moved on so that tick ``k`` is at most MAX_LAG_S late at ``now``."""
+    lag = now - (wall0 + k * period)
+    if lag <= MAX_LAG_S:
+        return wall0
+    pace.lost_s += lag - MAX_LAG_S
+    return wall0 + lag - MAX_LAG_S
 
 
 class Server:
@@ -103,6 +168,7 @@ class Server:
             vehicle.add_link(link)
         self.speedup = speedup
         self.stats = LoopStats(sim0=vehicle.fc.t)
+        self.pace = PaceWatch(speedup)
         self.running = True
         self.scheduled: dict[int, list[Callable[[MavlinkVehicle], None]]] = {}
 
@@ -121,8 +187,10 @@ class Server:
                 self.vehicle.handle(link, addr, msg)
 
     def boot(self) -> None:
-        """Make the compiled code ready before the clock starts (``boot``)."""
-        boot([self.vehicle], lambda: self.running)
+        """Make the compiled code ready before the clock starts (``boot``), then handle at
+        tick 0 what came meanwhile and is still fresh."""
+        for h in boot([self.vehicle], lambda: self.running):
+            self.vehicle.handle(h.link, h.addr, h.msg)
 
     def run(
         self,
@@ -195,18 +263,33 @@ class Server:
                 last_t = fc.t
             now = time.monotonic()
             stats.busy_s += now - busy0
+            if paced:
+                wall0 = lag_rebase(now, wall0, fc.tick - tick0, period, self.pace)
             if now >= next_report:
                 next_report = now + 1.0
-                summary = stats.summary(vehicle.fc.t)
+                summary = stats.summary(vehicle.fc.t, now)
                 # simulated minus wall time since start, ms: never more than a tick ahead
                 summary["clock_err_ms"] = (
                     1e3 * ((fc.tick - tick0) * dt - (now - wall0) * self.speedup) if paced else 0.0
                 )
                 vehicle.telemetry.load_percent = summary["load_pct"]
                 vehicle.loop_report(summary)
+                if paced:
+                    lag = now - (wall0 + (fc.tick - tick0) * period)
+                    said = self.pace.update(summary["speedup"], lag)
+                    if said is not None:
+                        say_pace([vehicle], said, self.pace.behind)
                 if every_second is not None:
                     every_second(vehicle, summary)
-                stats.reset(vehicle.fc.t)
+                stats.reset(vehicle.fc.t, now)
+
+
+def say_pace(vehicles: list[MavlinkVehicle], text: str, behind: bool, note: str = "") -> None:
+    """``PaceWatch``'s words on stderr (with ``note``) and to every ground station of
+    ``vehicles``."""
+    print(f"quad-sitl: {text}{note}", file=sys.stderr, flush=True)
+    for v in vehicles:
+        v.statustext(text, "warning" if behind else "info")
 
 
 def ticks_due(now: float, wall0: float, period: float, k: int) -> int:
@@ -214,14 +297,21 @@ def ticks_due(now: float, wall0: float, period: float, k: int) -> int:
     return int((now - wall0) / period) - k + 1
 
 
-def boot(vehicles: list[MavlinkVehicle], running: Callable[[], bool]) -> None:
+def boot(vehicles: list[MavlinkVehicle], running: Callable[[], bool]) -> list[Held]:
     """Make the compiled code of ``vehicles`` ready before their clocks start: heartbeat BOOT
     once a second (the first at once) while it compiles, or loads from numba's cache, in a
-    thread, and say so in STATUSTEXT. Input waits in the sockets until the clocks start at
-    tick 0, so lockstep holds: nothing is handled at a tick the compile chose."""
+    thread, and say so in STATUSTEXT.
+
+    Meanwhile their links are read, so that every client that writes is heard and gets the
+    BOOT heartbeats, and nothing is handled: the clock has not started, so lockstep holds.
+    Returns what was read, to be handled at tick 0, less what is older than
+    BOOT_INPUT_MAX_AGE_S by then. ArduPilot answers nothing until it is up and its clients
+    retry; a client that asked 40 s ago, while a cold cache compiled, gave up long since, and
+    its ARM or TAKEOFF must not run now. What was dropped is said, on stderr and to each
+    vehicle's ground stations."""
     cold = [v for v in vehicles if not v.fc.sim.warm]
     if not cold:
-        return
+        return []
     result: dict[str, object] = {}
 
     def work() -> None:
@@ -232,6 +322,9 @@ def boot(vehicles: list[MavlinkVehicle], running: Callable[[], bool]) -> None:
 
     worker = threading.Thread(target=work, name="quad-sitl warm-up", daemon=True)
     worker.start()
+    owner = {link: v for v in vehicles for link in v.links}
+    held: deque[Held] = deque()
+    overflow = 0
     t0 = time.monotonic()
     next_beat, said = t0, False
     while worker.is_alive() and running():
@@ -244,9 +337,34 @@ def boot(vehicles: list[MavlinkVehicle], running: Callable[[], bool]) -> None:
             said = True
             for v in vehicles:
                 v.statustext(COMPILING_TEXT, "notice")
-        worker.join(max(0.0, min(0.05, next_beat - time.monotonic())))
+        wait = max(0.0, min(0.05, next_beat - time.monotonic()))
+        ready = select.select(list(owner), [], [], wait)[0] if owner else time.sleep(wait)
+        now = time.monotonic()
+        for link in ready or ():
+            for addr, msg in link.receive():
+                if len(held) >= BOOT_HELD_MAX:
+                    held.popleft()
+                    overflow += 1
+                held.append(Held(now, owner[link], link, addr, msg))
+    if worker.is_alive():  # stopped while it compiled: nothing will be handled
+        return []
     if "error" in result:
         raise result["error"]  # type: ignore[misc]
     if "seconds" in result:
         for v in vehicles:
             v.statustext(f"Flight code ready in {result['seconds']:.1f} s (compiled)", "info")
+    now = time.monotonic()
+    fresh = [h for h in held if now - h.at <= BOOT_INPUT_MAX_AGE_S]
+    dropped = len(held) - len(fresh) + overflow
+    if dropped:
+        text = f"{dropped} messages sent while booting dropped (stale)"
+        print(
+            f"quad-sitl: {dropped} messages sent while the flight code compiled were older "
+            f"than {BOOT_INPUT_MAX_AGE_S:g} s when it was ready: dropped (their clients will "
+            "have retried or given up)",
+            file=sys.stderr,
+            flush=True,
+        )
+        for v in vehicles:
+            v.statustext(text, "notice")
+    return fresh

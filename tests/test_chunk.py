@@ -209,6 +209,79 @@ def test_the_vehicle_heartbeats_boot_while_it_compiles_and_starts_its_clock_when
         gcs.close()
 
 
+def test_input_sent_early_in_a_long_boot_is_dropped_and_fresh_input_is_handled_at_tick_0(
+    monkeypatch,
+):
+    """Issue 26, item 8: everything sent while the code compiled (20-60 s on a cold cache)
+    ran at tick 0, so an ARM its client gave up on long ago armed the vehicle then. Now what
+    is older than BOOT_INPUT_MAX_AGE_S when the clock starts is dropped, and said; what is
+    younger is handled at tick 0. Here the age is 2.75 s, and the code is loaded and then
+    held 4 s more: the ARM is sent at once (4 s or more before the clock starts), the mode
+    change 2.5 s after the load (1.5 s before)."""
+    import threading
+    import time
+
+    from pymavlink import mavutil
+    from quad_sitl.autopilot.flight import FlightController
+    from quad_sitl.mavlink_io import server as server_module
+    from quad_sitl.mavlink_io.links import Endpoint, UdpLink, free_udp_port
+    from quad_sitl.mavlink_io.server import Server
+    from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
+
+    monkeypatch.setattr(server_module, "BOOT_INPUT_MAX_AGE_S", 2.75, raising=False)
+    fc = FlightController(ParameterSet({"ARMING_CHECK": 0}), backend="compiled")
+    real_warm_up = fc.sim.warm_up
+
+    loaded = threading.Event()
+
+    def slow_warm_up():
+        seconds = real_warm_up()
+        loaded.set()
+        time.sleep(4.0)
+        return seconds
+
+    fc.sim.warm_up = slow_warm_up
+    port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    link = UdpLink(Endpoint("out", "127.0.0.1", port), 1, 1)
+    server = Server(MavlinkVehicle(fc, 1), [link], speedup=1.0)
+    runner = threading.Thread(target=server.run, args=(30.0,), daemon=True)
+    runner.start()
+    try:
+        first = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
+        assert first is not None and first.system_status == M.MAV_STATE_BOOT
+        gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # ARM: stale by tick 0
+        assert loaded.wait(120)
+        t1 = time.monotonic()
+        while time.monotonic() - t1 < 2.5:
+            gcs.recv_match(blocking=True, timeout=0.1)
+        assert fc.tick == 0
+        gcs.mav.command_long_send(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0)  # GUIDED: fresh
+        texts, acks = [], {}
+        while time.monotonic() - t1 < 6.0 and 176 not in acks:
+            msg = gcs.recv_match(blocking=True, timeout=0.5)
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+            elif msg.get_type() == "COMMAND_ACK":
+                acks[msg.command] = (msg.result, fc.tick)
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:  # an ARM ack, if one came, comes with it
+            msg = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+            if msg is not None:
+                acks[msg.command] = (msg.result, fc.tick)
+        assert acks.get(176, (None,))[0] == M.MAV_RESULT_ACCEPTED, acks
+        assert acks[176][1] <= 50  # at the clock's start
+        assert 400 not in acks and not fc.armed, acks
+        assert "1 messages sent while booting dropped (stale)" in texts, texts
+    finally:
+        server.running = False
+        runner.join(10)
+        link.close()
+        gcs.close()
+
+
 def test_the_random_disturbance_table_stays_small_however_long_the_flight():
     """Issue 25, item 12: the chunk's table covered t = 0 to now, redrawn from zero at each
     doubling (86 MB after half an hour at DIST_RATE_HZ 1000). It keeps only the blocks the

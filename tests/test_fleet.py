@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from quad_sitl.mavlink_io.links import free_udp_block, free_udp_port
@@ -214,10 +215,20 @@ def test_one_vehicle_crashing_and_flooded_leaves_the_others_flying(fleet_process
         assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0
         assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
         assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 3) == 0
-    # Vehicle 2's motors stop in the air (a forced disarm): it falls 3 m and hits the ground.
-    wait_for(links[1], "LOCAL_POSITION_NED", lambda p: p.z < -2.9, 15)
-    assert command(links[1], M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == 0
-    wait_for(links[1], "LOCAL_POSITION_NED", lambda p: p.z > -0.01, 10)  # down
+    # Vehicle 2 crashes by a real fault in flight: its roll gain at the top of its range and a
+    # 1 m step east make its attitude loop diverge; the runaway check stops its motors.
+    for m in links:
+        wait_for(m, "LOCAL_POSITION_NED", lambda p: p.z < -2.9, 15)
+    bad = links[1]
+    bad.mav.param_set_send(2, 1, b"ATT_ROLL_KP", 1000.0, M.MAV_PARAM_TYPE_REAL32)
+    wait_for(bad, "PARAM_VALUE", lambda v: v.param_id == "ATT_ROLL_KP" and v.param_value == 1000, 5)
+    east = wait_for(bad, "LOCAL_POSITION_NED", lambda p: True, 5).y + 1.0
+    bad.mav.set_position_target_local_ned_send(
+        0, 2, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, east, -3, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+    fault = wait_for(bad, "STATUSTEXT", lambda t: t.text.startswith("Fault:"), 10)
+    assert fault.text.startswith("Fault: runaway attitude"), fault.text
+    wait_for(bad, "LOCAL_POSITION_NED", lambda p: p.z > -0.01, 10)  # down
     # Flood the failed vehicle's socket with garbage while the others fly.
     flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     target = next(iter(links[1].clients))  # where vehicle 2 sends from
@@ -230,10 +241,14 @@ def test_one_vehicle_crashing_and_flooded_leaves_the_others_flying(fleet_process
     assert sent > 1000
     for i in (0, 2):
         m = links[i]
+        while m.recv_match(blocking=False) is not None:  # what queued here while unread
+            pass
         first = wait_for(m, "SYSTEM_TIME", lambda s: True, 5)
         w0 = time.monotonic()
         wait_for(m, "LOCAL_POSITION_NED", lambda p: abs(p.z + 3.0) < 0.2, 15)
         time.sleep(2.0)
+        while m.recv_match(blocking=False) is not None:
+            pass
         last = wait_for(m, "SYSTEM_TIME", lambda s: True, 5)
         rate = (last.time_boot_ms - first.time_boot_ms) / 1000 / (time.monotonic() - w0)
         assert 0.8 < rate < 1.2, rate
@@ -242,3 +257,199 @@ def test_one_vehicle_crashing_and_flooded_leaves_the_others_flying(fleet_process
     hb = wait_for(links[1], "HEARTBEAT", lambda h: True, 5)
     assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     assert f.proc.poll() is None
+
+
+def _flood(conn, target: tuple[int, int], frames, seconds: float) -> int:
+    """Send ``frames()`` (a list of MAVLink messages) over and over for ``seconds``, about a
+    thousand a second, from ``conn``'s socket to the vehicle it heard; returns how many."""
+    sent, end = 0, time.monotonic() + seconds
+    while time.monotonic() < end:
+        for msg in frames():
+            conn.mav.send(msg)
+            sent += 1
+        time.sleep(0.001)
+    return sent
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("cores")
+def test_a_storm_of_valid_expensive_messages_delays_only_its_own_vehicle(fleet_process):
+    """Issue 26, item 4: input was bounded by count (200 datagrams a link and poll), so 200
+    valid PARAM_SETs, each saved and fsynced before its echo, stopped every vehicle for their
+    whole cost. Vehicle 2 gets a PARAM_SET storm and vehicle 3 a storm of whole mission
+    uploads, for 4 s, while vehicle 1 is asked for parameter changes and its loop is watched."""
+    import threading
+
+    from pymavlink import mavutil
+    from pymavlink.dialects.v20 import ardupilotmega as M  # noqa: N812
+
+    from tests.conftest import wait_for
+
+    f = fleet_process(3)
+    links = []
+    for i in range(3):
+        m = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{f.sdk + i}", source_system=255, dialect="ardupilotmega"
+        )
+        assert m.wait_heartbeat(timeout=15) is not None
+        links.append(m)
+    ours, params, missions = links
+    wait_for(ours, "NAMED_VALUE_FLOAT", lambda v: v.name == "LOOP_MAX", 5)
+    mk = ours.mav  # an encoder for the floods' messages (each sent with the flood's own)
+    values = iter(range(10**6))
+
+    def param_sets():
+        return [mk.param_set_encode(2, 1, b"POS_X_KP", 10.0 + next(values) % 2,
+                                    M.MAV_PARAM_TYPE_REAL32)]  # fmt: skip
+
+    def upload():
+        items = [
+            mk.mission_item_int_encode(3, 1, seq, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 16, 0, 1,
+                                       0, 0, 0, 0, int(-35.36e7) + seq, int(149.16e7), 10)
+            for seq in range(10)
+        ]  # fmt: skip
+        return [mk.mission_count_encode(3, 1, 10, 0), *items]
+
+    counts = {}
+    floods = [
+        threading.Thread(target=lambda: counts.update(p=_flood(params, (2, 1), param_sets, 4))),
+        threading.Thread(target=lambda: counts.update(m=_flood(missions, (3, 1), upload, 4))),
+    ]
+    for t in floods:
+        t.start()
+    latencies, loop_max = [], []
+    end = time.monotonic() + 4.0
+    value = 5.0
+    while time.monotonic() < end:
+        value = 11.0 - value
+        t0 = time.monotonic()
+        ours.mav.param_set_send(1, 1, b"POS_Y_KP", value, M.MAV_PARAM_TYPE_REAL32)
+        while time.monotonic() - t0 < 3.0:
+            msg = ours.recv_match(type=["PARAM_VALUE", "NAMED_VALUE_FLOAT"], blocking=True,
+                                  timeout=0.1)  # fmt: skip
+            if msg is None:
+                continue
+            if msg.get_type() == "NAMED_VALUE_FLOAT":
+                if msg.name == "LOOP_MAX":
+                    loop_max.append(msg.value)
+            elif msg.param_id == "POS_Y_KP" and msg.param_value == value:
+                latencies.append(time.monotonic() - t0)
+                break
+        time.sleep(0.05)
+    for t in floods:
+        t.join()
+    echoes = sum(1 for _ in iter(lambda: params.recv_match(type="PARAM_VALUE"), None))
+    accepted = sum(
+        1 for a in iter(lambda: missions.recv_match(type="MISSION_ACK"), None)
+        if a.type == M.MAV_MISSION_ACCEPTED
+    )  # fmt: skip
+    assert counts["p"] > 2000 and counts["m"] > 2000, counts
+    # Vehicle 1 answers at once and its loop never stops for its neighbours' input ...
+    assert len(latencies) > 20 and max(latencies) < 0.15, latencies
+    assert loop_max and max(loop_max) < 50.0, loop_max  # ms, the worst tick period each second
+    # ... and the flooded vehicles are slowed, not stopped: each got through part of its storm.
+    assert echoes > 20, echoes
+    assert accepted >= 3, accepted
+    assert f.proc.poll() is None
+
+
+def test_a_poll_reads_only_the_links_that_have_input(tmp_path):
+    """Issue 26, item 5: ``poll(0)`` called recvfrom on every link (0.57 ms a poll over 200
+    links, inside a 1 ms tick). One datagram to one of 100 vehicles' links: only that link is
+    read, and the message is handled."""
+    from pymavlink import mavutil
+
+    fleet, _ = _fleet(tmp_path, 100)
+    try:
+        reads = {}
+        for link in fleet.links:
+
+            def counted(*args, link=link, real=link.receive):
+                reads[link] = reads.get(link, 0) + 1
+                return real(*args)
+
+            link.receive = counted
+        fleet.poll(0)
+        assert reads == {}  # nothing waiting: no link read
+        target = fleet.members[37]
+        link = target.links[-1]
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{link.sock.getsockname()[1]}",
+                                         source_system=255)  # fmt: skip
+        gcs.mav.param_set_send(38, 1, b"POS_X_KP", 9.0, 9)
+        deadline = time.monotonic() + 2
+        while target.vehicle.fc.params["POS_X_KP"] != 9.0 and time.monotonic() < deadline:
+            fleet.poll(0.05)
+        assert target.vehicle.fc.params["POS_X_KP"] == 9.0
+        assert set(reads) == {link}, len(reads)
+        gcs.close()
+    finally:
+        for link in fleet.links:
+            link.close()
+
+
+@pytest.mark.slow
+def test_a_fleet_that_falls_behind_says_so_and_says_when_it_keeps_up_again(fleet_process):
+    """Issue 26, item 6: at N = 100 the fleet ran at 0.5x and said nothing, and its clock
+    error grew without limit. Here the whole process is stopped for 2.5 s (as a loaded
+    machine might), then goes on: it says it fell behind, catches up, and says so."""
+    import signal
+
+    from pymavlink import mavutil
+
+    f = fleet_process(2)
+    m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{f.sdk}", source_system=255)
+    assert m.wait_heartbeat(timeout=15) is not None
+    texts, errs = [], []
+
+    def collect(seconds: float, until=lambda: False) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            msg = m.recv_match(type=["STATUSTEXT", "NAMED_VALUE_FLOAT"], blocking=True,
+                               timeout=0.2)  # fmt: skip
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+            elif msg.name == "CLOCK_ERR":
+                errs.append(msg.value)
+
+    collect(10, lambda: len(errs) >= 2)  # the clock runs, on time
+    before = list(texts)
+    f.proc.send_signal(signal.SIGSTOP)
+    time.sleep(2.5)
+    f.proc.send_signal(signal.SIGCONT)
+    n = len(errs)
+    collect(10, lambda: any("again" in t for t in texts) and len(errs) > n + 1)
+    log = Path(f.log.name).read_text()
+    said = [t for t in texts if "Fleet clock" in t]
+    assert not [t for t in before if "Fleet clock" in t], (before, log)
+    assert len(said) == 2, (texts, errs, log)
+    assert said[0].startswith("Fleet clock behind: x0.") and said[0].endswith("s late"), said
+    assert said[1].startswith("Fleet clock keeps x1 again, 1."), said  # 2.5 s, 1 s of it owed
+    assert abs(errs[-1]) < 50.0, errs  # ms: caught up on the moved deadlines
+    f.stop()
+    log = Path(f.log.name).read_text()
+    assert "quad-sitl: Fleet clock behind: x0." in log and "(2 vehicles running)" in log
+    assert "quad-sitl: Fleet clock keeps x1 again" in log
+
+
+@pytest.mark.slow
+def test_a_fleet_that_cannot_keep_its_speedup_owes_a_bounded_time(fleet_process):
+    """The other half of item 6: asked for more than it can do, the fleet says so once, and its
+    clock error stops growing (its deadlines move on; it runs as fast as it can)."""
+    from pymavlink import mavutil
+
+    from tests.conftest import wait_for
+
+    f = fleet_process(3, "--speedup", "5000")
+    m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{f.sdk}", source_system=255)
+    assert m.wait_heartbeat(timeout=15) is not None
+    behind = wait_for(m, "STATUSTEXT", lambda t: "behind" in t.text, 10)
+    assert " of x5000, " in behind.text, behind.text
+    errs = []
+    end = time.monotonic() + 4.0
+    while time.monotonic() < end:
+        v = m.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.5)
+        if v is not None and v.name == "CLOCK_ERR":
+            errs.append(-v.value / 1e3 / 5000)  # wall s late
+    assert len(errs) >= 2 and all(0.5 < e < 2.0 for e in errs), errs

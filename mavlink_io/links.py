@@ -95,6 +95,24 @@ def end_datagram(parser: mavlink.MAVLink) -> None:
         parser.have_prefix_error = False
 
 
+def new_parser() -> mavlink.MAVLink:
+    """A parser as each peer has one: robust, MAVLink 1 and 2."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser
+
+
+def parse_datagram(parser: mavlink.MAVLink, data: bytes) -> tuple[list, mavlink.MAVLink]:
+    """The messages of one datagram, and the parser for the next (a new one if this datagram
+    broke it: a hostile datagram must not take the vehicle down)."""
+    try:
+        msgs = parser.parse_buffer(data) or []
+        end_datagram(parser)
+        return msgs, parser
+    except Exception:
+        return [], new_parser()
+
+
 @dataclass
 class Peer:
     parser: mavlink.MAVLink
@@ -172,18 +190,10 @@ class UdpLink:
                     self._forget_stale(time.monotonic(), force=True)
                     if len(self.peers) >= MAX_PEERS:
                         continue
-                parser = mavlink.MAVLink(None)
-                parser.robust_parsing = True
-                peer = self.peers[addr] = Peer(parser)
+                peer = self.peers[addr] = Peer(new_parser())
             peer.last_seen = time.monotonic()
             self.received += 1
-            try:
-                msgs = peer.parser.parse_buffer(data) or []
-                end_datagram(peer.parser)
-            except Exception:  # a hostile datagram must not take the vehicle down
-                peer.parser = mavlink.MAVLink(None)
-                peer.parser.robust_parsing = True
-                continue
+            msgs, peer.parser = parse_datagram(peer.parser, data)
             out.extend((addr, m) for m in msgs)
         return out
 

@@ -12,22 +12,11 @@ from quad_sitl.autopilot.mission import MissionFiles
 from quad_sitl.autopilot.params import ParameterSet
 from quad_sitl.mavlink_io.frames import Home
 from quad_sitl.mavlink_io.links import end_datagram
+from quad_sitl.mavlink_io.memory import MemoryLink
 from quad_sitl.mavlink_io.params_proto import ParamStore
 from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
 M = mavlink
-
-
-class MemoryLink:
-    def __init__(self, system_id: int) -> None:
-        self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=1)
-        self.out = bytearray()
-
-    def send(self, data: bytes) -> None:
-        self.out += data
-
-    def addresses(self):
-        return [("memory", 0)]
 
 
 class Harness:

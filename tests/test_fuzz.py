@@ -285,3 +285,82 @@ def test_partial_writes_keep_the_mission_whole(first, last, commands):
         assert all(first <= seq <= end for seq in changed)
     else:
         assert h.fc.mission.items == before
+
+
+# --- coverage-guided fuzzing (tools/fuzz.py, atheris) ---------------------------------------
+
+
+def test_every_input_of_the_corpus_runs_clean_on_fresh_vehicles():
+    """The seeds (real traffic of MAVProxy, MAVSDK and QGroundControl-style flights) and every
+    input the fuzzer kept, each on fresh vehicles: no exception, nothing non-finite."""
+    from quad_sitl.tools.fuzz import CORPUS, Target, replay
+
+    files = sorted(CORPUS.iterdir())
+    assert len(files) > 50
+    assert replay(files) == []
+    t = Target(reset_every=10**9)
+    for f in files:
+        t.one_input(f.read_bytes())
+    assert t.stats.messages > 5 * len(files) // 2  # the seeds carry real messages
+
+
+def test_the_seeds_reach_the_handlers_signed_and_unsigned():
+    from quad_sitl.tools.fuzz import CORPUS, Target
+
+    t = Target(reset_every=10**9)
+    for f in sorted(CORPUS.glob("tlog-signed-*")):
+        t.one_input(f.read_bytes())
+    counters = t.signed[0].signing.counters
+    assert counters["accepted"] > 50 and counters["unsigned_rejected"] == 0, counters
+    for f in sorted(CORPUS.glob("qgc-*")):
+        t.one_input(f.read_bytes())
+    plain = t.plain[0]
+    assert plain.fc.armed and plain.fc.flying  # the QGC-style session armed and took off
+    assert len(plain.fc.mission.lists()[1]) == 4  # its fence arrived whole
+
+
+def test_a_non_finite_reference_or_state_is_a_finding():
+    from quad_sitl.tools.fuzz import NonFiniteError, Target, check_finite
+
+    t = Target()
+    vehicle = t.plain[0]
+    check_finite(vehicle)
+    vehicle.fc.sim.reset_state((math.nan,) * 12)
+    with pytest.raises(NonFiniteError, match="state is not finite"):
+        check_finite(vehicle)
+
+
+def test_a_handler_exception_is_a_crash_for_the_fuzzer():
+    """The vehicle counts a handler's exception and flies on; the fuzzer must see it."""
+    from quad_sitl.tools.fuzz import Target, encode
+
+    t = Target()
+    vehicle = t.plain[0]
+
+    def broken(self, link, msg):
+        raise ZeroDivisionError("a bug")
+
+    vehicle._HANDLERS = {**vehicle._HANDLERS, "PARAM_REQUEST_LIST": broken}
+    mk = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    data = encode([(mk.param_request_list_encode(1, 1).pack(mk), 0, False)])
+    with pytest.raises(ZeroDivisionError):
+        t.one_input(data)
+
+
+@pytest.mark.slow
+def test_the_fuzzer_runs_from_the_command_line_and_finds_no_crash(tmp_path):
+    """CI's smoke run of ``quad-sitl selftest --fuzz``: 20 s from the repository's corpus."""
+    import re
+    import subprocess
+
+    from quad_sitl.tools.child import cli_command
+
+    out = subprocess.run(cli_command("selftest", "--fuzz", "20"), capture_output=True,
+                         text=True, timeout=180, cwd=tmp_path)  # fmt: skip
+    assert out.returncode == 0, out.stdout + out.stderr
+    m = re.search(r"fuzz: (\d+) executions in (\d+) s \((\d+)/s.*coverage (\d+) edges, "
+                  r"([\d.]+) % of mavlink_io's lines.*crashes (\d+)", out.stdout)  # fmt: skip
+    assert m, out.stdout
+    runs, _, _rate, edges, lines, crashes = m.groups()
+    assert int(runs) > 2000 and int(edges) > 500 and float(lines) > 40, out.stdout
+    assert crashes == "0"

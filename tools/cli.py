@@ -252,6 +252,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_selftest(args: argparse.Namespace) -> int:
+    if args.fuzz is not None:
+        from quad_sitl.tools.fuzz import report
+
+        if not args.fuzz > 0:
+            raise InputError(f"--fuzz takes a number of seconds > 0, got {args.fuzz}")
+        corpus = Path(args.corpus) if args.corpus else None
+        if corpus is not None and not corpus.is_dir():
+            raise InputError(f"--corpus {corpus}: not a directory")
+        return report(args.fuzz, corpus, args.jobs)
     from quad_sitl.tools.selftest import run_selftest
 
     return run_selftest()
@@ -363,6 +372,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("selftest", help="reliability figures: fuzz, flood, kill -9, signing")
+    p.add_argument(
+        "--fuzz",
+        type=float,
+        metavar="SECONDS",
+        help="instead: coverage-guided fuzzing of the receive path (atheris) for SECONDS; "
+        "prints executions, rate, coverage and crashes",
+    )
+    p.add_argument("--corpus", metavar="DIR", help="with --fuzz: seed corpus (default: the "
+                   "repository's tests/fuzz_corpus)")  # fmt: skip
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="with --fuzz: fuzzing processes (default 1)")  # fmt: skip
     p.set_defaults(func=cmd_selftest)
 
     p = sub.add_parser("reproduce", help="run the paper's study: Figs. 3-6 and Table II")

@@ -89,6 +89,25 @@ def connect(port: int, timeout: float = 10.0):
     return m
 
 
+def clock_watch(m, texts: list, errs: list):
+    """``collect(seconds, until)``: read ``m`` for up to ``seconds`` (or until ``until()``),
+    appending STATUSTEXT texts to ``texts`` and CLOCK_ERR values (ms) to ``errs``."""
+
+    def collect(seconds: float, until=lambda: False) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            msg = m.recv_match(type=["STATUSTEXT", "NAMED_VALUE_FLOAT"], blocking=True,
+                               timeout=0.2)  # fmt: skip
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+            elif msg.name == "CLOCK_ERR":
+                errs.append(msg.value)
+
+    return collect
+
+
 def command(m, cmd: int, *params: float, timeout: float = 3.0):
     """The result of COMMAND_LONG ``cmd``; fails the test when no ack comes."""
     from quad_sitl.tools.selftest import ack

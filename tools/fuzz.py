@@ -159,6 +159,7 @@ def _vehicle(signing):
 
     backend = "numba" if importlib.util.find_spec("numba") else "python"
     fc = FlightController(ParameterSet({}), backend=backend)
+    fc.sim.warm_up()  # compiled (or loaded) now, not inside an input that libFuzzer times
     vehicle = MavlinkVehicle(fc, 1, Home(), None, wall_clock=lambda: fc.t, signing=signing)
     vehicle.raise_errors = True  # a handler's exception is a finding, not a counted error
     link = MemoryLink(1, keep=False)

@@ -29,6 +29,7 @@ import math
 import mimetypes
 import socket
 import sys
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -222,6 +223,9 @@ class ViewServer:
                 file=sys.stderr,
                 flush=True,
             )
+            ws.transport.abort()
+        except Exception:  # a bug in building this page's frames: that page goes, no other
+            traceback.print_exc()
             ws.transport.abort()
 
     async def _send(self, page: Page, text: str) -> None:

@@ -424,8 +424,24 @@ def main(argv: list[str]) -> None:
         for name in INSTRUMENTED:
             importlib.import_module(name)
     target = Target()
-    atheris.Setup([sys.argv[0], *argv], target.one_input)
+    atheris.Setup([str(_launcher()), *argv], target.one_input)
     atheris.Fuzz()
+
+
+def _launcher() -> Path:
+    """An executable that starts this fuzzer: libFuzzer runs ``argv[0]`` again for
+    ``-merge`` and ``-fork``, and ``python -m`` leaves a plain, non-executable .py there."""
+    import shlex
+    import tempfile
+
+    path = Path(tempfile.gettempdir()) / f"quad-sitl-fuzz-{os.getuid()}"
+    text = f'#!/bin/sh\nexec {shlex.quote(sys.executable)} -P -m quad_sitl.tools.fuzz "$@"\n'
+    if not path.exists() or path.read_text() != text:
+        tmp = path.with_name(f"{path.name}.{os.getpid()}")
+        tmp.write_text(text)
+        tmp.chmod(0o755)
+        os.replace(tmp, path)
+    return path
 
 
 if __name__ == "__main__":

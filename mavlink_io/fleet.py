@@ -139,6 +139,7 @@ class Fleet:
                     queue.extend((link, addr, msg) for addr, msg in link.receive(READ_BATCH))
                     if link.drained:
                         unread.remove(link)
+                now = time.monotonic()  # reading garbage that yields nothing costs time too
                 continue
             link, addr, msg = queue.popleft()
             self._guard(m, m.vehicle.handle, link, addr, msg)

@@ -448,3 +448,28 @@ def test_a_fleet_that_cannot_keep_its_speedup_owes_a_bounded_time(fleet_process)
         if v is not None and v.name == "CLOCK_ERR":
             errs.append(-v.value / 1e3 / 5000)  # wall s late
     assert len(errs) >= 2 and all(0.5 < e < 2.0 for e in errs), errs
+
+
+def test_a_garbage_flood_that_keeps_a_socket_full_stays_inside_the_slice(tmp_path):
+    """Reading and parsing is input work: datagrams that yield no message must count against
+    the vehicle's slice, or a flood that keeps its socket full would hold the poll for ever."""
+    from quad_sitl.mavlink_io import fleet as fleet_module
+
+    fleet, _ = _fleet(tmp_path, 2)
+    try:
+        target = fleet.members[0].links[-1].sock.getsockname()
+        junk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for _ in range(2000):  # more than one slice can read: the socket stays non-empty
+            junk.sendto(b"\xfd\x09" + b"\x01" * 30, target)  # a frame cut short: no message
+        t0 = time.perf_counter()
+        fleet.poll(0)
+        spent = time.perf_counter() - t0
+        junk.close()
+        assert fleet.members[0].parked  # its share used: its links left the poll
+        # One slice and one batch past it, with room for a slow machine; unbounded, the
+        # poll read all 2000 (or, with a flood that kept coming, never returned).
+        assert spent < 20 * fleet_module.INPUT_SLICE_S, spent
+        assert fleet.links[0].received + fleet.links[1].received < 2000
+    finally:
+        for link in fleet.links:
+            link.close()

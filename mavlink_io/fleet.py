@@ -67,7 +67,6 @@ class Member:
     pending: deque = field(default_factory=deque)  # (link, addr, msg) read, not yet handled
     debt: float = 0.0  # wall s of input work not yet paid for by a pause
     parked: bool = False  # its links are out of the poll for its pause
-    input_s: float = 0.0  # wall s spent on its input, in all
 
 
 class Fleet:
@@ -144,9 +143,7 @@ class Fleet:
             link, addr, msg = queue.popleft()
             self._guard(m, m.vehicle.handle, link, addr, msg)
             now = time.monotonic()
-        spent = now - start
-        m.input_s += spent
-        m.debt += spent
+        m.debt += now - start
         if m.failed is not None:
             queue.clear()
         if queue:

@@ -19,10 +19,8 @@ class MemoryLink:
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=1)
         self.keep = keep  # False: what is sent is dropped (a fuzzer does not read it)
         self.out = bytearray()
-        self.sent = 0
 
     def send(self, data: bytes) -> None:
-        self.sent += 1
         if self.keep:
             self.out += data
 

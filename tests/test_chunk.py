@@ -7,6 +7,7 @@ The compiled kernel takes about a minute to build on a cold cache (CI's first ru
 of this file share one build through numba's on-disk cache.
 """
 
+import contextlib
 from dataclasses import astuple
 
 import numpy as np
@@ -147,9 +148,11 @@ def test_the_compiled_vehicle_flies_every_mode_as_the_readable_one_message_for_m
 # --- start-up: the clock waits for the compiled code -----------------------------------------
 
 
-def test_the_vehicle_heartbeats_boot_while_it_compiles_and_starts_its_clock_when_ready():
-    """A compile is made slow on purpose (a minute on a cold cache cannot be ordered up):
-    meanwhile the vehicle says BOOT and why, and an ARM sent then is handled at tick 0."""
+@contextlib.contextmanager
+def _booting_vehicle(slow, duration: float):
+    """A compiled vehicle run by a ``Server`` in a thread for ``duration`` s, its warm-up made
+    ``slow(real_warm_up)``, sending to a pymavlink ground station: yields the flight
+    controller, the station and the wall time the server started."""
     import threading
     import time
 
@@ -161,20 +164,33 @@ def test_the_vehicle_heartbeats_boot_while_it_compiles_and_starts_its_clock_when
 
     fc = FlightController(ParameterSet({"ARMING_CHECK": 0}), backend="compiled")
     real_warm_up = fc.sim.warm_up
-
-    def slow_warm_up():
-        time.sleep(2.5)
-        return real_warm_up()
-
-    fc.sim.warm_up = slow_warm_up
+    fc.sim.warm_up = lambda: slow(real_warm_up)
     port = free_udp_port()
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
     link = UdpLink(Endpoint("out", "127.0.0.1", port), 1, 1)
     server = Server(MavlinkVehicle(fc, 1), [link], speedup=1.0)
-    runner = threading.Thread(target=server.run, args=(4.0,), daemon=True)
+    runner = threading.Thread(target=server.run, args=(duration,), daemon=True)
     t0 = time.monotonic()
     runner.start()
     try:
+        yield fc, gcs, t0
+    finally:
+        server.running = False
+        runner.join(10)
+        link.close()
+        gcs.close()
+
+
+def test_the_vehicle_heartbeats_boot_while_it_compiles_and_starts_its_clock_when_ready():
+    """A compile is made slow on purpose (a minute on a cold cache cannot be ordered up):
+    meanwhile the vehicle says BOOT and why, and an ARM sent then is handled at tick 0."""
+    import time
+
+    def slow(real_warm_up):
+        time.sleep(2.5)
+        return real_warm_up()
+
+    with _booting_vehicle(slow, 4.0) as (fc, gcs, t0):
         first = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
         assert first is not None and first.system_status == M.MAV_STATE_BOOT
         assert time.monotonic() - t0 < 1.0
@@ -202,11 +218,6 @@ def test_the_vehicle_heartbeats_boot_while_it_compiles_and_starts_its_clock_when
         assert acks and acks[0][0] == M.MAV_RESULT_ACCEPTED
         assert statuses[-1] != M.MAV_STATE_BOOT
         assert fc.sim.warm
-    finally:
-        server.running = False
-        runner.join(10)
-        link.close()
-        gcs.close()
 
 
 def test_input_sent_early_in_a_long_boot_is_dropped_and_fresh_input_is_handled_at_tick_0(
@@ -221,33 +232,18 @@ def test_input_sent_early_in_a_long_boot_is_dropped_and_fresh_input_is_handled_a
     import threading
     import time
 
-    from pymavlink import mavutil
-    from quad_sitl.autopilot.flight import FlightController
     from quad_sitl.mavlink_io import server as server_module
-    from quad_sitl.mavlink_io.links import Endpoint, UdpLink, free_udp_port
-    from quad_sitl.mavlink_io.server import Server
-    from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
 
     monkeypatch.setattr(server_module, "BOOT_INPUT_MAX_AGE_S", 2.75, raising=False)
-    fc = FlightController(ParameterSet({"ARMING_CHECK": 0}), backend="compiled")
-    real_warm_up = fc.sim.warm_up
-
     loaded = threading.Event()
 
-    def slow_warm_up():
+    def slow(real_warm_up):
         seconds = real_warm_up()
         loaded.set()
         time.sleep(4.0)
         return seconds
 
-    fc.sim.warm_up = slow_warm_up
-    port = free_udp_port()
-    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
-    link = UdpLink(Endpoint("out", "127.0.0.1", port), 1, 1)
-    server = Server(MavlinkVehicle(fc, 1), [link], speedup=1.0)
-    runner = threading.Thread(target=server.run, args=(30.0,), daemon=True)
-    runner.start()
-    try:
+    with _booting_vehicle(slow, 30.0) as (fc, gcs, _):
         first = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
         assert first is not None and first.system_status == M.MAV_STATE_BOOT
         gcs.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # ARM: stale by tick 0
@@ -275,11 +271,6 @@ def test_input_sent_early_in_a_long_boot_is_dropped_and_fresh_input_is_handled_a
         assert acks[176][1] <= 50  # at the clock's start
         assert 400 not in acks and not fc.armed, acks
         assert "1 messages sent while booting dropped (stale)" in texts, texts
-    finally:
-        server.running = False
-        runner.join(10)
-        link.close()
-        gcs.close()
 
 
 def test_the_random_disturbance_table_stays_small_however_long_the_flight():

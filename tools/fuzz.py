@@ -30,7 +30,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 DATAGRAM_MAX = 239  # record bytes 0..239: a datagram of that length
@@ -54,11 +54,8 @@ class NonFiniteError(AssertionError):
 
 @dataclass
 class Stats:
-    inputs: int = 0
-    datagrams: int = 0
-    messages: int = 0
-    resets: int = 0
-    started: float = field(default_factory=time.monotonic)
+    inputs: int = 0  # inputs run: the vehicles are made anew every ``reset_every``
+    messages: int = 0  # messages handed to a vehicle
 
 
 class Target:
@@ -78,7 +75,6 @@ class Target:
         self.signed = _vehicle(Signing(KEY))
         self.signer = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         sign_encoder(self.signer, KEY, 1)
-        self.stats.resets += 1
 
     def one_input(self, data: bytes) -> None:
         from quad_sitl.mavlink_io.links import new_parser, parse_datagram
@@ -100,7 +96,6 @@ class Target:
                 chunk = data[i : i + b]
                 i += b
                 msgs, parser = parse_datagram(parser, chunk)
-                st.datagrams += 1
                 if sign:
                     sign = False
                     self.signer.signing.timestamp = max(self.signer.signing.timestamp,

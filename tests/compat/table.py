@@ -152,6 +152,11 @@ FOOTER = """
 - **No radio but MAVLink**, **both clocks** for the link timeouts, **no SmartRTL**, and the
   texts ArduCopter does not send: [failsafes.md](failsafes.md#differences-from-arducopter).
 - **Terrain frames** are refused (UNSUPPORTED_FRAME): there is no terrain database here.
+- **Start-up.** ArduCopter sends nothing until it is up. quad-sitl heartbeats BOOT within a
+  second (so a ground station sees it while numba loads or compiles), reads what clients
+  send meanwhile, and handles it when its clock starts, except what is older than 5 s by
+  then, which is dropped and said: the commands a client has long since retried or given up
+  on do not run ([performance.md](performance.md#the-compiled-vehicle)).
 """
 
 

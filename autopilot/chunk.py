@@ -56,11 +56,15 @@ from quad_sitl.sitl.jit_cache import drop_stale
 
 
 @numba.njit(cache=True, nogil=True)
-def _fly(s, p, d, n):
-    """``n`` ticks of ``batch._tick`` on the state row ``s``."""
+def _fly(S, P, D, first, ns):
+    """``ns[i]`` ticks of ``batch._tick`` on each state row ``S[i]``, with parameter row
+    ``P[i]`` and disturbance table ``D[first[i]:first[i + 1]]``. One vehicle's chunk is the
+    case of one row, so the vehicle and the fleet share one kernel (and one compile)."""
     q, x0, xs = np.zeros(6), np.empty(12), np.empty(12)
-    for _ in range(n):
-        batch._tick(s, p, d, q, x0, xs)
+    for i in range(S.shape[0]):
+        s, p, d = S[i], P[i], D[first[i] : first[i + 1]]
+        for _ in range(ns[i]):
+            batch._tick(s, p, d, q, x0, xs)
 
 
 drop_stale([_fly], (*batch.SOURCES, __file__))
@@ -68,9 +72,9 @@ drop_stale([_fly], (*batch.SOURCES, __file__))
 
 def warm_up() -> None:
     """Compile (or load from the cache) the chunk kernel, for the types ``Chunk.fly`` passes."""
-    s, p = np.zeros(N_STATE), np.zeros(batch.N_PARAM)
-    p[batch.RATES : batch.RATES + 3] = (1.0, 1.0, 1e-3)
-    _fly(s, p, np.zeros((1, 6)), 0)
+    S, P = np.zeros((1, N_STATE)), np.zeros((1, batch.N_PARAM))
+    P[0, batch.RATES : batch.RATES + 3] = (1.0, 1.0, 1e-3)
+    _fly(S, P, np.zeros((1, 6)), np.array([0, 1]), np.zeros(1, dtype=np.int64))
 
 
 class Chunk:
@@ -78,8 +82,12 @@ class Chunk:
     the parameters, the pack's speed limit or the disturbance change."""
 
     def __init__(self) -> None:
-        self.s = np.zeros(N_STATE)
+        self._S = np.zeros((1, N_STATE))  # the kernel's rows: this vehicle's alone
+        self.s = self._S[0]
+        self._P: np.ndarray = np.zeros((1, batch.N_PARAM))
         self._p: np.ndarray | None = None
+        self._first = np.array([0, 1])  # its table's rows in D, for the kernel
+        self._ns = np.zeros(1, dtype=np.int64)
         self._key: tuple | None = None
         self._table: np.ndarray = np.zeros((1, 6))
         self._table_of: object | None = None
@@ -114,12 +122,26 @@ class Chunk:
         return True
 
     def fly(self, sim, n: int) -> None:
+        """``n`` ticks of ``sim`` in one call of the kernel (``Simulation.chunkable``)."""
+        self._P[0] = self.load(sim, n, self.s)
+        table = self._table
+        self._first[1] = table.shape[0]
+        self._ns[0] = n
+        _fly(self._S, self._P, table, self._first, self._ns)
+        self.store(sim, n, self.s)
+
+    def load(self, sim, n: int, row: np.ndarray) -> np.ndarray:
+        """``sim`` packed into the state row ``row`` for ``n`` ticks; returns its parameter
+        row (this chunk's own: copy it), whose disturbance table is ``self._table``."""
         p = self._params(sim)
-        self._pack(sim)
-        table = self._cover(sim, sim.tick * sim.plant.dt, (sim.tick + n) * sim.plant.dt)
+        self._pack(sim, row)
+        self._cover(sim, sim.tick * sim.plant.dt, (sim.tick + n) * sim.plant.dt)
         p[batch.DIST_ROW0] = self._table_first
-        _fly(self.s, p, table, n)
-        self._unpack(sim)
+        return p
+
+    def store(self, sim, n: int, row: np.ndarray) -> None:
+        """``sim`` as the kernel left it in ``row``, ``n`` ticks after ``load``."""
+        self._unpack(sim, row)
         self.chunks += 1
         self.ticks += n
 
@@ -159,7 +181,7 @@ class Chunk:
             self._table_first = start
         return self._table
 
-    def _pack(self, sim) -> None:
+    def _pack(self, sim, out: np.ndarray) -> None:
         # One list in STATE_COLUMNS' order, written in one assignment: element by element,
         # numpy's scalar writes cost three times the kernel's 20 ticks (measured).
         c, plant = sim.cascade, sim.plant
@@ -183,10 +205,10 @@ class Chunk:
         row += command
         row += c.u
         row.append(plant.last_impact_speed)
-        self.s[:] = row
+        out[:] = row
 
-    def _unpack(self, sim) -> None:
-        s, c, plant = self.s, sim.cascade, sim.plant
+    def _unpack(self, sim, s: np.ndarray) -> None:
+        c, plant = sim.cascade, sim.plant
         row = s.tolist()
         state = tuple(row[X : X + 12])
         plant.state = state
@@ -223,3 +245,85 @@ class Chunk:
         c.u = tuple(row[U : U + 4])
         c._last_state = state
         sim.tick = int(row[TICK])
+
+
+class ChunkBatch:
+    """The chunks of many vehicles flown in one call of the kernel: a fleet's
+    (``mavlink_io/fleet.py``). Each vehicle's row is packed and unpacked by its own ``Chunk``
+    exactly as when it flies alone, and the kernel flies each row as it flies one, so a
+    vehicle's trajectory does not depend on the others'; only the calls are shared. Its
+    buffers grow to the largest batch and are reused."""
+
+    def __init__(self) -> None:
+        self._S = np.zeros((0, N_STATE))
+        self._P = np.zeros((0, batch.N_PARAM))
+        self._ns = np.zeros(0, dtype=np.int64)
+        self._first = np.zeros(1, dtype=np.int64)
+        self._tables: list[np.ndarray] = []  # the tables D was made of, by identity
+        self._D = np.zeros((1, 6))
+        self.calls = 0  # kernel calls made, and the rows they flew (for the bench and tests)
+        self.rows = 0
+
+    def fly(self, flights: list[tuple[object, int]], failed=None) -> list[bool]:
+        """Fly each ``(sim, n)``: ``n`` ticks of ``sim``, for which ``sim.chunkable(n)``.
+        Returns which were flown. A row that raises as it is packed or unpacked is not (or no
+        longer) that vehicle's truth: ``failed(j, exc)`` is told, and the others fly on.
+        Without ``failed`` the exception propagates."""
+        k = len(flights)
+        if k > self._S.shape[0]:
+            size = max(k, 2 * self._S.shape[0])
+            self._S = np.zeros((size, N_STATE))
+            self._P = np.zeros((size, batch.N_PARAM))
+            self._ns = np.zeros(size, dtype=np.int64)
+            self._first = np.zeros(size + 1, dtype=np.int64)
+            self._tables = []  # the marks in _first are gone with it
+        S, P, ns = self._S, self._P, self._ns
+        tables = []
+        flown = [True] * k
+        for j, (sim, n) in enumerate(flights):
+            chunk = sim._chunk
+            try:
+                P[j] = chunk.load(sim, n, S[j])
+                ns[j] = n
+                tables.append(chunk._table)
+            except Exception as exc:
+                if failed is None:
+                    raise
+                failed(j, exc)
+                flown[j] = False
+                ns[j] = 0  # flies no tick, with an empty table
+                tables.append(self._D[:0])
+        D = self._table_rows(tables)
+        self._first[k] = D.shape[0]  # the rows past k are not flown: only k is read
+        _fly(S[:k], P[:k], D, self._first, ns[:k])
+        for j, (sim, n) in enumerate(flights):
+            if not flown[j]:
+                continue
+            try:
+                sim._chunk.store(sim, n, S[j])
+            except Exception as exc:
+                if failed is None:
+                    raise
+                failed(j, exc)
+                flown[j] = False
+        self.calls += 1
+        self.rows += k
+        return flown
+
+    def _table_rows(self, tables: list[np.ndarray]) -> np.ndarray:
+        """The disturbance tables one after the other, ``_first`` marking where each starts;
+        joined again only when one of them is a new table (a random disturbance's blocks
+        change every few seconds; the others' share one empty table)."""
+        same = len(tables) == len(self._tables) and all(
+            a is b for a, b in zip(tables, self._tables, strict=True)
+        )
+        if not same:
+            first = self._first
+            at = 0
+            for j, table in enumerate(tables):
+                first[j] = at
+                at += table.shape[0]
+            # C order whatever the tables' own: another layout would compile the kernel again
+            self._D = np.ascontiguousarray(np.concatenate(tables))
+            self._tables = tables
+        return self._D

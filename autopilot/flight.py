@@ -76,8 +76,10 @@ class FlightController:
         params: ParameterSet | None = None,
         airframe: Airframe | None = None,
         backend: str = "python",
+        fallback: bool = False,
     ) -> None:
-        self.sim = Simulation(params, airframe, armed=False, backend=backend)
+        """``backend`` and ``fallback`` as ``Simulation``'s."""
+        self.sim = Simulation(params, airframe, armed=False, backend=backend, fallback=fallback)
         self.params = self.sim.params
         self.events: deque[Event] = deque(maxlen=100)
         self.boots = 1  # grows at every reboot: a new simulation, whose clock restarts at 0
@@ -447,8 +449,13 @@ class FlightController:
             m = min(n, MODE_PERIOD_TICKS - sim.tick % MODE_PERIOD_TICKS)
             sim.advance(m)
             n -= m
-            if sim.tick % MODE_PERIOD_TICKS == 0:
-                self._update_modes(MODE_PERIOD_TICKS * sim.plant.dt)
+            self.after_ticks()
+
+    def after_ticks(self) -> None:
+        """The mode logic, when the ticks flown end on its period (``advance``; and a fleet's
+        ``chunk.ChunkBatch``, which flies the ticks of many vehicles at once)."""
+        if self.sim.tick % MODE_PERIOD_TICKS == 0:
+            self._update_modes(MODE_PERIOD_TICKS * self.sim.plant.dt)
 
     def ticks_to_mode_update(self) -> int:
         """Ticks until (and including) the next one that ends with the mode logic."""

@@ -259,7 +259,10 @@ class ParameterSet:
             self.update(values)
 
     def __getitem__(self, name: str) -> float | int:
-        return self._values[spec(name).name]
+        try:  # the exact name first: the mode logic reads ten a tick, each spelled right
+            return self._values[name]
+        except KeyError:
+            return self._values[spec(name).name]
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._values)

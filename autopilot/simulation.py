@@ -87,13 +87,18 @@ class Simulation:
         state: Sequence[float] | None = None,
         armed: bool = True,
         backend: str = "python",
+        fallback: bool = False,
     ) -> None:
+        """``fallback``: where numba turns out not to import (``warm_up``), fly the readable
+        path instead of failing; for a backend the user did not ask for by name."""
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         self.params = params if params is not None else ParameterSet()
         self.nominal = airframe if airframe is not None else Airframe()
         self.armed = armed
         self.backend = backend
+        self.fallback = fallback
+        self.fell_back: str | None = None  # why warm_up fell back to the readable path
         self.tick = 0
         p = self.params
         self.rate_hz = p["SIM_RATE_HZ"]  # Hz, fixed for this simulation's life
@@ -203,7 +208,14 @@ class Simulation:
                 from quad_sitl.autopilot.chunk import Chunk, warm_up
                 from quad_sitl.sitl.fast import warm_up as warm_up_plant
             except ImportError as exc:
-                raise needs_numba(f"--backend {self.backend}", exc) from None
+                if not self.fallback:
+                    raise needs_numba(f"--backend {self.backend}", exc) from None
+                self.fell_back = f"numba does not import here ({exc})"
+                self.backend = "python"
+                plant = self.plant
+                self.plant = Plant(plant.airframe, plant.model, self.rate_hz, plant.state,
+                                   "python")  # fmt: skip
+                return time.perf_counter() - t0
 
             warm_up_plant()
             if self.backend == "compiled":
@@ -218,20 +230,32 @@ class Simulation:
         calls."""
         if not self.warm:
             self.warm_up()
-        chunk = self._chunk
         while n > 0:
             m = min(n, BATTERY_TICKS - self.tick % BATTERY_TICKS)
-            if chunk is not None and self.params.version != self._version:
-                self._configure()  # as step() would first: what is eligible may change
-            # One tick alone is cheaper in Python than copied into a chunk and back (measured)
-            if chunk is None or m == 1 or not chunk.eligible(self):
+            if self.chunkable(m):
+                self._chunk.fly(self, m)
+                n -= m
+                self.chunk_flown()
+            else:
                 self.step()
                 n -= 1
-                continue
-            chunk.fly(self, m)
-            n -= m
-            if self.tick % BATTERY_TICKS == 0:
-                self._step_battery(BATTERY_TICKS * self.plant.dt)
+
+    def chunkable(self, n: int) -> bool:
+        """Whether the next ``n`` ticks can be flown as one compiled chunk, here or in a
+        fleet's ``chunk.ChunkBatch``: the chunk is loaded, they stay short of the next battery
+        step, and the chunk flies them as the Python ticks would (``Chunk.eligible``). One
+        tick alone is cheaper in Python than copied into a chunk and back (measured)."""
+        chunk = self._chunk
+        if chunk is None or n <= 1 or n > BATTERY_TICKS - self.tick % BATTERY_TICKS:
+            return False
+        if self.params.version != self._version:
+            self._configure()  # as step() would first: what is eligible may change
+        return chunk.eligible(self)
+
+    def chunk_flown(self) -> None:
+        """What follows a chunk's ticks, which the chunk does not fly: the battery's step."""
+        if self.tick % BATTERY_TICKS == 0:
+            self._step_battery(BATTERY_TICKS * self.plant.dt)
 
     def _step_battery(self, dt: float) -> None:
         plant = self.plant

@@ -93,6 +93,7 @@ class Fleet:
         self.pace = PaceWatch(speedup, "Fleet clock")
         self.running = True
         self.world_tick = 0
+        self.batch = None  # chunk.ChunkBatch: the compiled vehicles' chunks, flown together
 
     @property
     def vehicles(self) -> list[MavlinkVehicle]:
@@ -167,24 +168,62 @@ class Fleet:
             self._backlog.add(m)
 
     def step(self, n: int = 1) -> None:
-        """``n`` world ticks: every running vehicle advances by ``n·dt`` of its own time, in
-        chunks where its backend flies them (``MavlinkVehicle.advance``)."""
+        """``n`` world ticks: every running vehicle advances by ``n·dt`` of its own time. The
+        compiled vehicles' stretches (``MavlinkVehicle.stretch``: up to where anything is
+        due) are flown in rounds, one call of the kernel for all of them in each round
+        (``chunk.ChunkBatch``); their mode logic and telemetry then run vehicle by vehicle.
+        A vehicle whose next stretch is not a chunk flies it alone, as it would anyway."""
         self.world_tick += n
         world_dt = self.dt
+        left: dict[Member, int] = {}
         for m in self.members:
             if m.failed is not None:
                 continue
             v = m.vehicle
             dt = v.fc.dt
             if dt == world_dt and not m.owed:  # the common case: its ticks are the world's
-                left = n
-                while left > 0 and m.failed is None:
-                    left -= self._guard(m, v.advance, left) or left
+                left[m] = n
                 continue
             m.owed += n * world_dt
             while m.owed >= 0.5 * dt and m.failed is None:
                 m.owed -= dt
                 self._guard(m, v.tick)
+        guard = self._guard
+        while left:
+            flights: list[tuple[Member, int]] = []
+            for m in list(left):
+                v = m.vehicle
+                k = guard(m, v.stretch, left[m])
+                if k is not None and k > 1 and guard(m, v.fc.sim.chunkable, k):
+                    flights.append((m, k))
+                    continue
+                if k is not None:
+                    k = guard(m, v.advance, k)
+                self._flown(left, m, k)
+            if flights:
+                self._fly_batch(flights, left)
+
+    def _fly_batch(self, flights: list[tuple[Member, int]], left: dict[Member, int]) -> None:
+        if self.batch is None:  # imported here: numba is loaded once a vehicle flies compiled
+            from quad_sitl.autopilot.chunk import ChunkBatch
+
+            self.batch = ChunkBatch()
+        flown = self.batch.fly(
+            [(m.vehicle.fc.sim, k) for m, k in flights],
+            lambda j, exc: self._fail(flights[j][0], exc),
+        )
+        for (m, k), ok in zip(flights, flown, strict=True):
+            if ok:
+                self._guard(m, m.vehicle.after_chunk)
+            self._flown(left, m, k if ok else None)
+
+    @staticmethod
+    def _flown(left: dict[Member, int], m: Member, k: int | None) -> None:
+        """``m`` has flown ``k`` more of its ticks (None: it failed on the way)."""
+        if k is None or m.failed is not None or left[m] <= k:
+            del left[m]
+        else:
+            left[m] -= k
 
     def run(
         self,

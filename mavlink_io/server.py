@@ -27,7 +27,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from quad_sitl.mavlink_io.vehicle import MavlinkVehicle
+from quad_sitl.mavlink_io.vehicle import STATUSTEXT_MAX, MavlinkVehicle
 
 MAX_CATCH_UP_TICKS = 50  # ticks run back to back before input is polled again
 # Wall s a paced clock may owe. Beyond it the deadlines move on: a loop that cannot keep its
@@ -350,7 +350,13 @@ def boot(vehicles: list[MavlinkVehicle], running: Callable[[], bool]) -> list[He
         return []
     if "error" in result:
         raise result["error"]  # type: ignore[misc]
-    if "seconds" in result:
+    fell_back = {v.fc.sim.fell_back for v in cold} - {None}
+    for why in fell_back:
+        text = f"{why}: flying the readable Python path"
+        print(f"quad-sitl: {text}", file=sys.stderr, flush=True)
+        for v in vehicles:
+            v.statustext(text[:STATUSTEXT_MAX], "warning")
+    if "seconds" in result and not fell_back:
         for v in vehicles:
             v.statustext(f"Flight code ready in {result['seconds']:.1f} s (compiled)", "info")
     now = time.monotonic()

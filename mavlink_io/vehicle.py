@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quad_sitl.autopilot.flight import FlightController
 from quad_sitl.autopilot.mission import MissionFiles
 from quad_sitl.autopilot.params import SPECS
-from quad_sitl.mavlink_io import commands, identity, setpoints
+from quad_sitl.mavlink_io import commands, identity, packer, setpoints
 from quad_sitl.mavlink_io.frames import Home
 from quad_sitl.mavlink_io.mission import MissionProtocol
 from quad_sitl.mavlink_io.params_proto import ParamServer, ParamStore, decode_id
@@ -124,8 +124,10 @@ class MavlinkVehicle:
         self._wall_caps[i] = {}
         self._next_due = self.fc.t
 
-    def send(self, link, msg) -> None:
-        data = msg.pack(link.mav)
+    def send(self, link, msg, body: bytes | None = None) -> None:
+        """``msg`` on ``link``, with its next sequence number; ``body`` is its payload where
+        the caller packed it already (``packer.payload``: one message on several links)."""
+        data = packer.frame(link.mav, msg, body)
         link.send(data)
         self._record(data)
 
@@ -201,13 +203,27 @@ class MavlinkVehicle:
         if fc.sim.backend != "compiled":
             self.tick()
             return 1
-        k = fc.tick
-        n = 1 if limit <= 1 or fc.events else min(
-            limit, fc.ticks_to_mode_update(), GCS_CHECK_TICKS - k % GCS_CHECK_TICKS,
-            self._ticks_until(self._next_due))  # fmt: skip
+        n = self.stretch(limit)
         fc.advance(n)
         self._after_ticks()
         return n
+
+    def stretch(self, limit: int) -> int:
+        """How many ticks, at most ``limit``, ``advance`` flies next: up to where anything is
+        due (the mode logic, the telemetry, the link checks; 1 while events wait)."""
+        fc = self.fc
+        if limit <= 1 or fc.events or fc.sim.backend != "compiled":
+            return 1
+        k = fc.tick
+        return min(limit, fc.ticks_to_mode_update(), GCS_CHECK_TICKS - k % GCS_CHECK_TICKS,
+                   self._ticks_until(self._next_due))  # fmt: skip
+
+    def after_chunk(self) -> None:
+        """What ``advance`` does after a stretch that a fleet's ``chunk.ChunkBatch`` flew as
+        one chunk with other vehicles' (``Simulation.chunkable`` said it could)."""
+        self.fc.sim.chunk_flown()
+        self.fc.after_ticks()
+        self._after_ticks()
 
     def _ticks_until(self, t_due: float) -> int:
         """The fewest ticks (at least 1) after which ``fc.t >= t_due``, as ``tick`` tests it."""
@@ -300,10 +316,11 @@ class MavlinkVehicle:
                         next_due = min(next_due, due[mid])
                         continue
                     try:
-                        msg = built.get(mid)
-                        if msg is None:
-                            msg = built[mid] = builders[mid]()
-                        self.send(link, msg)  # packed per link: its sequence, its signing
+                        made = built.get(mid)
+                        if made is None:
+                            msg = builders[mid]()
+                            made = built[mid] = (msg, packer.payload(msg))
+                        self.send(link, *made)  # framed per link: its sequence, its signing
                     except (ValueError, OverflowError, struct.error) as exc:
                         # A value out of a field's range must not stop the vehicle.
                         self.counters["telemetry_errors"] += 1

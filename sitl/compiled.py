@@ -1,11 +1,13 @@
-"""Whether the compiled backends can run here: numba is an optional extra.
+"""Whether the compiled backends can run here, and which one a vehicle flies by default.
 
 The readable Python path flies everything: the vehicle, ``step`` and the paper's study. The
-compiled plant step (``sitl/fast.py``) and the batch stepper (``autopilot/batch.py``) need
-numba, which ``pip install 'quad-sitl[fast]'`` adds: 208 MB installed with llvmlite (measured
-on this project's CI image, against 251 MB for numpy, scipy and pymavlink together) and half
-a second to import, and it lags new CPython releases by months, so it does not hold up the
-install of everything else.
+compiled plant step (``sitl/fast.py``), the compiled vehicle (``autopilot/chunk.py``) and the
+batch stepper (``autopilot/batch.py``) need numba. ``pip install quad-sitl`` installs it
+wherever numba ships wheels for the Python in use (``pyproject.toml``'s environment marker:
+CPython up to 3.15, numba 0.68's range), so the default install is the fast one; elsewhere
+the install still succeeds, without numba, and the vehicle flies the readable path. Numba is
+large (208 MB with llvmlite) and half a second to import, so nothing imports it before it is
+about to be used.
 """
 
 from __future__ import annotations
@@ -14,14 +16,21 @@ import importlib.util
 
 from quad_sitl.sitl.errors import InputError
 
-INSTALL_HINT = "pip install 'quad-sitl[fast]'"
+INSTALL_HINT = "pip install numba (on a Python that numba supports)"
 # The simulation's backends (autopilot.simulation.Simulation): the plant's two, and the
 # cascade and plant compiled together (autopilot/chunk.py)
 SIM_BACKENDS = ("python", "numba", "compiled")
 BACKEND_HELP = (
     "python: the readable reference; numba: its plant step compiled; compiled: cascade and "
-    "plant compiled, several ticks a call, the same trajectory as numba's (default: python)"
+    "plant compiled, several ticks a call, the same trajectory as numba's (default: compiled "
+    "where numba is installed, else python)"
 )
+
+
+def default_backend() -> str:
+    """The fastest backend present: ``compiled`` where numba is installed (not imported:
+    a vehicle checks this before its first heartbeat), else the readable ``python``."""
+    return "compiled" if numba_installed() else "python"
 
 
 def numba_available() -> bool:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -129,12 +130,16 @@ def wait_for(m, kind: str, predicate, timeout: float):
     raise AssertionError(f"timed out waiting for {kind}; last: {last}")
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="session", autouse=True)
 def compiled_code() -> float:
-    """The compiled backend's code built (or loaded from numba's cache) in this process, so
-    that a vehicle started with ``--backend compiled`` finds it in the cache and boots in a
-    second: a cold compile takes about a minute, and the vehicle boots that long."""
-    pytest.importorskip("numba")
+    """The compiled backend's code built (or loaded from numba's cache) once, before any test,
+    so that every vehicle (the compiled one is the default) finds it in the cache and boots in
+    a second: a cold compile takes about 10 s here, and a vehicle boots that long. Skipped
+    (nan) where numba does not import: the vehicles fly the readable path there."""
+    from quad_sitl.sitl.compiled import numba_available
+
+    if not numba_available():
+        return math.nan
     from quad_sitl.autopilot.simulation import Simulation
 
     return Simulation(backend="compiled").warm_up()

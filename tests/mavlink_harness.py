@@ -30,17 +30,25 @@ class Harness:
         signing=None,
         state_dir=None,
         backend="python",
+        vehicle=None,
     ):
         """``wall_clock`` defaults to simulated time: the harness runs at 1x by its own clock.
-        With ``backend="compiled"`` ``run`` flies as the server does, several ticks a call."""
-        self.fc = FlightController(ParameterSet(params or {}), backend=backend)
-        store = ParamStore(store_path) if store_path else None
+        With ``backend="compiled"`` ``run`` flies as the server does, several ticks a call.
+        ``vehicle``: a ground station on this vehicle, made elsewhere (a fleet's), instead of
+        a new one; its clock becomes the harness's."""
         clock = wall_clock or (lambda: self.fc.t)
-        files = MissionFiles(state_dir, system_id) if state_dir is not None else None
-        self.vehicle = MavlinkVehicle(
-            self.fc, system_id, Home(), store, wall_clock=clock, signing=signing,
-            mission_files=files,
-        )  # fmt: skip
+        if vehicle is not None:
+            self.fc, self.vehicle = vehicle.fc, vehicle
+            vehicle.wall_clock = clock
+            system_id = vehicle.system_id
+        else:
+            self.fc = FlightController(ParameterSet(params or {}), backend=backend)
+            store = ParamStore(store_path) if store_path else None
+            files = MissionFiles(state_dir, system_id) if state_dir is not None else None
+            self.vehicle = MavlinkVehicle(
+                self.fc, system_id, Home(), store, wall_clock=clock, signing=signing,
+                mission_files=files,
+            )  # fmt: skip
         self.vehicle.raise_errors = True
         self.link = MemoryLink(system_id)
         self.vehicle.add_link(self.link)

@@ -145,6 +145,98 @@ def test_the_compiled_vehicle_flies_every_mode_as_the_readable_one_message_for_m
         assert got == want
 
 
+# --- the fleet: every vehicle's chunks in one kernel call --------------------------------------
+
+FLEET_PARAMS = [
+    {},
+    {"COMP_XY": 1, "COMP_Z": 1, "COMP_ATT": 1, "DIST_KIND": 3, "DIST_SEED": 7},
+    {"POS_X_KP": 9.0, "DIST_KIND": 2, "DIST_MAG": 100.0, "ATT_D_MODE": 1},
+    {"SIM_BATT_THRUST": 1, "MIX_PRIORITY": 1, "DIST_KIND": 3, "DIST_SEED": 3},
+]
+
+
+def _fleet_script(stations, run):
+    """The same ground-station session on each vehicle of ``stations`` (Harnesses), a
+    different target each; ``run(seconds)`` flies them all and returns what each sent.
+    Returns (states every 0.1 s per
+    vehicle, every message each vehicle sent)."""
+    states = [[] for _ in stations]
+    msgs = [[] for _ in stations]
+
+    def fly(seconds):
+        for _ in range(round(seconds / 0.1)):
+            for i, sent in enumerate(run(0.1)):
+                msgs[i].extend(sent)
+                states[i].append(_controller_state(stations[i].fc))
+
+    for h in stations:
+        to = (h.vehicle.system_id, 1)
+        assert h.command(176, 1, GUIDED, target=to)[0].result == M.MAV_RESULT_ACCEPTED
+        assert h.command(400, 1, target=to)[0].result == M.MAV_RESULT_ACCEPTED
+        assert h.command(22, 0, 0, 0, 0, 0, 0, 5.0, target=to)[0].result == 0
+    fly(4.0)
+    for i, h in enumerate(stations):
+        h.send(h.mav.set_position_target_local_ned_encode(
+            0, h.vehicle.system_id, 1, M.MAV_FRAME_LOCAL_NED, 2552, 1.0 + i, -i, -6.0, 0, 0, 0,
+            0, 0, 0, 0.3 * i, 0))  # fmt: skip
+    fly(3.0)
+    for h in stations:
+        h.send(
+            h.mav.param_set_encode(
+                h.vehicle.system_id, 1, b"POS_Z_KP", 9.0, M.MAV_PARAM_TYPE_REAL32
+            )
+        )
+        assert h.command(176, 1, RTL, target=(h.vehicle.system_id, 1))[0].result == 0
+    fly(3.0)
+    ignored = [[m.to_dict() for m in ms if m.get_type() not in IGNORED] for ms in msgs]
+    return [np.array(s) for s in states], ignored
+
+
+def test_a_batched_fleet_flies_each_vehicle_as_it_flies_alone_message_for_message(tmp_path):
+    """``run --count 4`` (compiled, every vehicle's chunks in one kernel call a round)
+    against each vehicle flown alone on the readable cascade (``--backend numba``), from the
+    same ground-station messages: the same states, bit for bit, and the same messages."""
+    from tests.test_fleet import _fleet
+
+    each = [f"{i}:{k}={v}" for i, p in enumerate(FLEET_PARAMS) for k, v in p.items()]
+    args = [a for e in each for a in ("--each", e)]
+    fleet, _ = _fleet(tmp_path, 4, "--spacing", "0", "--set", "ARMING_CHECK=0", *args)
+    try:
+        in_fleet = [Harness(vehicle=m.vehicle) for m in fleet.members]
+        assert {h.fc.sim.backend for h in in_fleet} == {"compiled"}  # the default
+        for m in fleet.members:
+            m.vehicle.fc.sim.warm_up()
+
+        def run_fleet(seconds):
+            fleet.step(round(seconds / fleet.dt))
+            return [h.received() for h in in_fleet]
+
+        got_states, got_msgs = _fleet_script(in_fleet, run_fleet)
+    finally:
+        for link in fleet.links:
+            link.close()
+    alone = [
+        Harness({"ARMING_CHECK": 0, **p}, system_id=i + 1, backend="numba")
+        for i, p in enumerate(FLEET_PARAMS)
+    ]
+
+    def run_alone(seconds):
+        return [h.run(seconds) for h in alone]
+
+    want_states, want_msgs = _fleet_script(alone, run_alone)
+    batch = fleet.batch
+    assert batch.calls > 0 and batch.rows / batch.calls > 3.5  # all four, nearly every call
+    assert sum(h.fc.sim._chunk.ticks for h in in_fleet) > 0.8 * 4 * in_fleet[0].fc.tick
+    for i in range(4):
+        assert want_states[i][:, 2].max() > 4.0  # it flew
+        np.testing.assert_array_equal(got_states[i], want_states[i])
+        assert len(got_msgs[i]) == len(want_msgs[i])
+        for got, want in zip(got_msgs[i], want_msgs[i], strict=True):
+            assert got == want
+    # the vehicles did differ: a fleet that flew one vehicle's row four times would not pass
+    assert not np.array_equal(want_states[0], want_states[1])
+
+
 # --- start-up: the clock waits for the compiled code -----------------------------------------
 
 

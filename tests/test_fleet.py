@@ -101,9 +101,9 @@ def test_a_vehicle_whose_tick_raises_is_stopped_and_disarmed_and_the_others_go_o
             calls.append(1)
             raise ZeroDivisionError("a bug in one vehicle")
 
-        broken.vehicle.tick = boom
-        for _ in range(500):
-            fleet.step()
+        broken.vehicle._after_ticks = boom  # after every tick or chunk, on either backend
+        for _ in range(25):
+            fleet.step(20)
         assert broken.failed == "ZeroDivisionError: a bug in one vehicle"
         assert len(calls) == 1  # stopped at once, never ticked again
         assert not broken.vehicle.fc.armed
@@ -473,3 +473,51 @@ def test_a_garbage_flood_that_keeps_a_socket_full_stays_inside_the_slice(tmp_pat
     finally:
         for link in fleet.links:
             link.close()
+
+
+def _scripted_fleet(tmp_path, speedup: str) -> list[tuple[float, ...]]:
+    """Three compiled vehicles (the default) flown by ``Fleet.run`` at ``speedup``, the same
+    MAVLink messages handed to them at the same world ticks; their states every 0.25 s."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    tmp_path.mkdir()
+    fleet, _ = _fleet(tmp_path, 3, "--speedup", speedup, "--set", "ARMING_CHECK=0",
+                      "--each", "1:DIST_KIND=3", "--each", "2:POS_X_KP=9")  # fmt: skip
+    client = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    parser = mavlink.MAVLink(None)
+
+    def send(m, msg):
+        for parsed in parser.parse_buffer(msg.pack(client)) or []:
+            m.vehicle.handle(m.links[0], ("127.0.0.1", 0), parsed)
+
+    script = {
+        0: lambda s: [client.command_long_encode(s, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0),
+                      client.command_long_encode(s, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),
+                      client.command_long_encode(s, 1, 22, 0, 0, 0, 0, 0, 0, 0, 3.0)],
+        4: lambda s: [client.set_position_target_local_ned_encode(
+            0, s, 1, 1, 2552, 1.0, 0.5 * s, -3.0, 0, 0, 0, 0, 0, 0, 0.5, 0)],
+        6: lambda s: [client.param_set_encode(s, 1, b"ATT_ROLL_KP", 9.0, 9)],
+    }  # fmt: skip
+    states = []
+    try:
+        for segment in range(10):
+            for m in fleet.members:
+                for msg in script.get(segment, lambda s: [])(m.vehicle.system_id):
+                    send(m, msg)
+            fleet.run(0.25)
+            states.extend(m.vehicle.fc.state for m in fleet.members)
+    finally:
+        for link in fleet.links:
+            link.close()
+    assert fleet.batch is not None and fleet.batch.rows > 2 * fleet.batch.calls  # batched
+    return states
+
+
+def test_a_batched_fleet_keeps_lockstep_at_any_speedup(tmp_path):
+    """The same messages at the same ticks give every vehicle the same trajectory at 1x, 10x
+    and flat out, however the loop cut its ticks into batches (at 1x, the few a deadline
+    owes; flat out, whole stretches)."""
+    at_1x = _scripted_fleet(tmp_path / "a", "1")
+    assert at_1x[-1][2] > 2.0 and at_1x[-3] != at_1x[-2]  # flying, and the vehicles differ
+    assert _scripted_fleet(tmp_path / "b", "10") == at_1x
+    assert _scripted_fleet(tmp_path / "c", "max") == at_1x

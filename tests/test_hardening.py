@@ -302,7 +302,8 @@ def test_the_status_line_shows_log_and_send_errors():
     assert math.isfinite(stats["speedup"])
 
 
-# --- 4. numba is an extra: without it the readable path works and the rest says what to add
+# --- 4. without numba (a Python it does not support, or an install where it does not import)
+# the readable path works, the vehicle falls back to it, and the rest says what to add
 
 
 @pytest.mark.slow
@@ -315,16 +316,21 @@ def test_without_numba_the_vehicle_flies_and_the_compiled_commands_say_what_to_i
     env = {**os.environ, "PYTHONPATH": str(hidden)}
     campaign = ROOT / "examples" / "sweeps" / "quick.toml"
     r = run_cli("sweep", str(campaign), "--out", str(tmp_path / "s.csv"), env=env)
-    assert r.returncode == 2 and "pip install 'quad-sitl[fast]'" in r.stderr, r.stderr
+    assert r.returncode == 2 and "pip install numba" in r.stderr, r.stderr
     r = run_cli("step", "--axis", "x", "--amplitude", "1", "--duration", "2", env=env)
     assert r.returncode == 0 and "steady-state error" in r.stdout, r.stderr
     r = run_cli("step", "--axis", "x", "--amplitude", "1", "--backend", "numba", env=env)
-    assert r.returncode == 2 and "quad-sitl[fast]" in r.stderr
+    assert r.returncode == 2 and "pip install numba" in r.stderr
+    # The default backend is the compiled one where numba is installed; where it is but does
+    # not import, the vehicle says so and flies the readable path.
     r = run_cli("run", "--out", f"udp:127.0.0.1:{free_udp_port()}", "--state-dir",
                 str(tmp_path), "--duration", "1", "--quiet", env=env)  # fmt: skip
     assert r.returncode == 0, r.stderr
+    assert "numba does not import here (numba is not here): flying the readable Python path" in (
+        r.stderr
+    ), r.stderr
     # The compiled vehicle finds numba missing after its first heartbeat, and says so.
     r = run_cli("run", "--out", f"udp:127.0.0.1:{free_udp_port()}", "--state-dir",
                 str(tmp_path), "--duration", "1", "--quiet", "--backend", "compiled",
                 env=env)  # fmt: skip
-    assert r.returncode == 2 and "quad-sitl[fast]" in r.stderr, r.stderr
+    assert r.returncode == 2 and "pip install numba" in r.stderr, r.stderr

@@ -320,7 +320,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="turn the robust compensator on in every loop (COMP_XY, COMP_Z, COMP_ATT = 1)",
     )
-    p.add_argument("--backend", choices=SIM_BACKENDS, default="python", help=BACKEND_HELP)
+    p.add_argument(
+        "--backend",
+        choices=SIM_BACKENDS,
+        default="python",
+        help=BACKEND_HELP.replace(
+            "default: compiled where numba is installed, else python",
+            "default: python, which flies one step sooner than numba imports",
+        ),
+    )
     _add_common(p)
     p.set_defaults(func=cmd_step)
 
@@ -391,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend",
         choices=SIM_BACKENDS,
         default=None,
-        help=BACKEND_HELP.replace("default: python", "default: compiled if numba is installed"),
+        help=BACKEND_HELP,
     )
     _add_common(p)
     p.set_defaults(func=cmd_reproduce, disturbance=None)

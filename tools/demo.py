@@ -22,6 +22,7 @@ from quad_sitl.tools.child import Child, FlightError
 HOVER_ALT = 5.0  # m
 
 STREAM_HZ = 50.0
+BOOT_WAIT_S = 300.0  # s: a cold compile on a slow machine (about 10 s here)
 
 
 @dataclass
@@ -37,18 +38,32 @@ class GroundStep:
 class GroundStation:
     """A few pymavlink helpers; everything over the real UDP link."""
 
-    def __init__(self, port: int, alive=lambda: None) -> None:
+    def __init__(self, port: int, alive=lambda: None, log=print) -> None:
         """``alive()`` raises if the vehicle has died (``Child.check_alive``), so a vehicle
-        that fails to start is reported at once, with its error, not after 10 s."""
+        that fails to start is reported at once, with its error, not after 10 s. Returns
+        once the vehicle is past BOOT: the first run after an install compiles its code."""
         from pymavlink import mavutil
 
         self.mavutil = mavutil
         self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
         deadline = time.monotonic() + 10.0
-        while self.m.wait_heartbeat(timeout=0.5) is None:
+        while (hb := self.m.wait_heartbeat(timeout=0.5)) is None:
             alive()
             if time.monotonic() > deadline:
                 raise FlightError("no heartbeat from the vehicle within 10 s")
+        booting = mavutil.mavlink.MAV_STATE_BOOT
+        said = False
+        first = time.monotonic()
+        deadline = first + BOOT_WAIT_S
+        while hb is None or hb.system_status == booting:
+            alive()
+            if not said and time.monotonic() - first > 2.0:  # loading a warm cache takes 0.6 s
+                said = True
+                log("demo: the vehicle is compiling its flight code (the first run after an "
+                    "install only)")  # fmt: skip
+            if time.monotonic() > deadline:
+                raise FlightError(f"the vehicle was still booting after {BOOT_WAIT_S:g} s")
+            hb = self.m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
 
     def command(self, cmd: int, *params: float, timeout: float = 3.0) -> int:
         p = list(params) + [0.0] * (7 - len(params))
@@ -112,7 +127,7 @@ class GroundStation:
 
 
 def fly_demo(port: int, step_s: float, log=print, alive=lambda: None) -> list[GroundStep]:
-    gs = GroundStation(port, alive)
+    gs = GroundStation(port, alive, log)
     M = gs.mavutil.mavlink
     gs.stream(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, STREAM_HZ)
     gs.stream(M.MAVLINK_MSG_ID_ATTITUDE, STREAM_HZ)

@@ -23,7 +23,7 @@ from quad_sitl.mavlink_io.server import Server
 from quad_sitl.mavlink_io.signing import Signing, read_key_file
 from quad_sitl.mavlink_io.tlog import TlogWriter
 from quad_sitl.mavlink_io.vehicle import STATUSTEXT_MAX, MavlinkVehicle
-from quad_sitl.sitl.compiled import BACKEND_HELP, SIM_BACKENDS
+from quad_sitl.sitl.compiled import BACKEND_HELP, SIM_BACKENDS, default_backend
 from quad_sitl.sitl.errors import InputError
 
 GCS_PORT = 14550
@@ -138,7 +138,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also start 'quad-sitl view' (the live view in the browser) and send to it",
     )
-    p.add_argument("--backend", choices=SIM_BACKENDS, default="python", help=BACKEND_HELP)
+    p.add_argument("--backend", choices=SIM_BACKENDS, default=None, help=BACKEND_HELP)
 
 
 def build(args: argparse.Namespace):
@@ -272,7 +272,10 @@ def _vehicle(args, sysid: int, home, endpoints: list[Endpoint], state_dir: Path,
         warnings += notes
     params.update(values)
     airframe = load_airframe(args.airframe) if args.airframe else Airframe()
-    fc = FlightController(params, airframe, backend=args.backend)
+    # The default backend falls back to the readable path where numba is installed but does not
+    # import (a numpy it was not built for): a user who asked for nothing gets a vehicle.
+    fc = FlightController(params, airframe, backend=args.backend or default_backend(),
+                          fallback=args.backend is None)  # fmt: skip
     if params.changed() != saved:
         store.save(params.changed())
     signing = None

@@ -464,7 +464,8 @@ class FlightController:
     def check_faults(self) -> str | None:
         """Numerical divergence of the plant or the controllers, as a reason, or None."""
         x = self.state
-        if not all(math.isfinite(v) for v in x):
+        # A finite sum has finite terms: one call where twelve were (the loop's 50 Hz check).
+        if not math.isfinite(sum(x)) and not all(math.isfinite(v) for v in x):
             return "state is not finite"
         if max(abs(x[3]), abs(x[4])) > RUNAWAY_TILT:
             return f"runaway attitude (tilt {max(abs(x[3]), abs(x[4])):.2f} rad)"

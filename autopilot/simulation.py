@@ -176,9 +176,10 @@ class Simulation:
         """One physics tick; parameter changes made since the last tick take effect here."""
         if self.params.version != self._version:
             self._configure()
-        t = self.t
-        x = self.plant.state
+        plant = self.plant
         k = self.tick
+        t = k * plant.dt  # self.t, without the property's call: this runs every tick
+        x = plant.state
         if self.armed:
             if k % self._n_pos == 0:
                 self.cascade.update_position(t, x, self.reference)
@@ -186,10 +187,11 @@ class Simulation:
                 self._omega = self.cascade.update_attitude(t, x)
         else:
             self._omega = STOPPED
-        x = self.plant.step(self._omega, self.disturbance.value(t), t)
-        self.tick += 1
-        if self.tick % BATTERY_TICKS == 0:
-            self._step_battery(BATTERY_TICKS * self.plant.dt)
+        x = plant.step(self._omega, self.disturbance.value(t), t)
+        k += 1
+        self.tick = k
+        if k % BATTERY_TICKS == 0:
+            self._step_battery(BATTERY_TICKS * plant.dt)
         return x
 
     @property
@@ -230,6 +232,11 @@ class Simulation:
         calls."""
         if not self.warm:
             self.warm_up()
+        if self._chunk is None:  # the readable path, or numba's plant alone: tick by tick
+            step = self.step
+            for _ in range(n):
+                step()
+            return
         while n > 0:
             m = min(n, BATTERY_TICKS - self.tick % BATTERY_TICKS)
             if self.chunkable(m):

@@ -29,7 +29,10 @@ from dataclasses import dataclass, field
 
 from quad_sitl.mavlink_io.vehicle import STATUSTEXT_MAX, MavlinkVehicle
 
-MAX_CATCH_UP_TICKS = 50  # ticks run back to back before input is polled again
+# Ticks run back to back before input is polled again: a multiple of the mode period (20), so
+# that flat out the compiled vehicle's chunks are not cut short by the poll (50 made every
+# third chunk one of 10 ticks, measured).
+MAX_CATCH_UP_TICKS = 60
 # Wall s a paced clock may owe. Beyond it the deadlines move on: a loop that cannot keep its
 # speedup runs as fast as it can, instead of owing the lost time for ever and racing later.
 MAX_LAG_S = 1.0
@@ -239,8 +242,8 @@ class Server:
                     break
                 start = time.monotonic()
                 # How many ticks may run now: those due (paced), short of the end, of the
-                # next scripted input and of the catch-up bound. Only the compiled backend
-                # runs more than one at a time (MavlinkVehicle.advance).
+                # next scripted input and of the catch-up bound, in as few calls as nothing
+                # due between them allows (MavlinkVehicle.advance).
                 limit = MAX_CATCH_UP_TICKS - ran
                 if paced:
                     deadline = wall0 + k * period

@@ -49,6 +49,7 @@ LOOP_VALUES = (
     (b"ON_TIME", "within_1ms_pct"),
 )
 GCS_CHECK_TICKS = 100  # failsafe check period, physics ticks
+DUE_SLACK_S = 1e-9  # s: a stream is due at a tick this close to its time (sums of periods round)
 STATUSTEXT_MAX = 200  # bytes; longer texts are cut
 PREARM_REPORT_S = 30.0  # s between "PreArm:" reasons while disarmed, as ArduPilot
 STATUSTEXT_REPEAT_S = 1.0  # wall s: the same refusal text at most once (20 Hz setpoints)
@@ -198,13 +199,10 @@ class MavlinkVehicle:
     def advance(self, limit: int) -> int:
         """Up to ``limit`` physics ticks, as many calls of ``tick`` would fly them, stopping
         where anything is due after a tick (the mode logic, the telemetry, the link checks);
-        returns how many. Only the compiled backend flies more than one at a time."""
-        fc = self.fc
-        if fc.sim.backend != "compiled":
-            self.tick()
-            return 1
+        returns how many. The compiled backend flies them in chunks, the others tick by tick
+        inside ``FlightController.advance``, without the loop's bookkeeping between ticks."""
         n = self.stretch(limit)
-        fc.advance(n)
+        self.fc.advance(n)
         self._after_ticks()
         return n
 
@@ -212,7 +210,7 @@ class MavlinkVehicle:
         """How many ticks, at most ``limit``, ``advance`` flies next: up to where anything is
         due (the mode logic, the telemetry, the link checks; 1 while events wait)."""
         fc = self.fc
-        if limit <= 1 or fc.events or fc.sim.backend != "compiled":
+        if limit <= 1 or fc.events:
             return 1
         k = fc.tick
         return min(limit, fc.ticks_to_mode_update(), GCS_CHECK_TICKS - k % GCS_CHECK_TICKS,
@@ -226,9 +224,12 @@ class MavlinkVehicle:
         self._after_ticks()
 
     def _ticks_until(self, t_due: float) -> int:
-        """The fewest ticks (at least 1) after which ``fc.t >= t_due``, as ``tick`` tests it."""
+        """The fewest ticks (at least 1) after which ``fc.t + DUE_SLACK_S >= t_due``, as
+        ``_stream`` tests it (without the slack a due time a rounding above a tick's split the
+        chunk one tick after it: a 1-tick and a 19-tick stretch for one 20)."""
         if t_due == math.inf:
             return GCS_CHECK_TICKS
+        t_due -= DUE_SLACK_S
         fc = self.fc
         k, dt = fc.tick, fc.dt
         m = max(1, min(GCS_CHECK_TICKS, math.ceil(t_due / dt - k)))
@@ -255,7 +256,7 @@ class MavlinkVehicle:
                 # each is one event of the flight controller's, said once: never thinned
                 self.statustext(e.text, e.severity, repeat=True)
             self.state_changed()
-        if fc.t >= self._next_due:
+        if fc.t + DUE_SLACK_S >= self._next_due:
             self._stream()
 
     def state_changed(self) -> None:
@@ -305,7 +306,7 @@ class MavlinkVehicle:
                 if interval <= 0:
                     continue
                 when = due[mid]
-                if t + 1e-9 >= when:
+                if t + DUE_SLACK_S >= when:
                     # Rates are in simulated time; faster than real time the wall cap thins a
                     # stream so that a ground station is never flooded (mavlink_io/wall_cap.py).
                     cap = caps.get(mid)

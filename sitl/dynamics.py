@@ -149,9 +149,11 @@ def nonlinear_virtual(
     """``nonlinear_dynamics`` for the virtual inputs ``u`` of eq. (2) (``rotor_inputs``'
     5-tuple). ``sitl.plant.Plant`` computes them once per command, not at every RK4 stage."""
     phi, theta, psi = x[3], x[4], x[5]
+    u_z, u_phi, u_theta, u_psi, Omega_R = u
+    cos, sin = math.cos, math.sin  # four times a physics tick on the readable path: no lookups
     return nonlinear_accel_trig(
-        x, math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi),
-        math.sin(psi), *u, q, af.mass, af.arm_length, af.Ixx, af.Iyy, af.Izz, af.J_R,
+        x, cos(phi), sin(phi), cos(theta), sin(theta), cos(psi), sin(psi), u_z, u_phi, u_theta,
+        u_psi, Omega_R, q, af.mass, af.arm_length, af.Ixx, af.Iyy, af.Izz, af.J_R,
     )  # fmt: skip
 
 

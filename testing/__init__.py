@@ -34,13 +34,13 @@ import shutil
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 from pymavlink import mavutil
-from quad_sitl.tools.child import cli_command
 
 __all__ = ["ArduCopterSitl", "QuadSitl", "Sitl", "SitlError", "start_arducopter", "start_quad_sitl"]
 
@@ -53,6 +53,13 @@ COPTER_MODES = {
     "LAND": 9, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21,
 }  # fmt: skip
 MODE_NAMES = {v: k for k, v in COPTER_MODES.items()}
+
+
+def cli_command(*args: str) -> list[str]:
+    """The command line of ``quad-sitl ARGS`` run by this interpreter, as
+    ``tools.child.cli_command`` builds it (named, not imported: the command line's tools sit
+    above this package, and ``quad-sitl bench`` drives vehicles through it)."""
+    return [sys.executable, "-P", "-m", "quad_sitl.tools.cli", *args]
 
 
 class SitlError(AssertionError):

@@ -1,5 +1,5 @@
-"""Dependencies point one way: sitl <- autopilot <- mavlink_io <- tools <- testing (all under
-quad_sitl)."""
+"""Dependencies point one way: sitl <- autopilot <- mavlink_io <- testing <- tools (all under
+quad_sitl). The testing API drives vehicles as processes; the command line's bench uses it."""
 
 import ast
 from pathlib import Path
@@ -11,7 +11,7 @@ FORBIDDEN = {
     "sitl": {"autopilot", "mavlink_io", "tools", "testing"},
     "autopilot": {"mavlink_io", "tools", "testing"},
     "mavlink_io": {"tools", "testing"},
-    "tools": {"testing"},
+    "testing": {"tools"},
 }
 
 

@@ -1,10 +1,15 @@
 """Many vehicles in one process: ``quad-sitl run --count N``.
 
 ``Fleet`` is ``server.Server`` for N vehicles, each a full ``MavlinkVehicle`` with links of its
-own. One world clock paces them all: world tick k starts at ``wall0 + k·dt/speedup`` (``dt``
-the first vehicle's step), and at each world tick every vehicle is stepped as many of its own
-ticks as its clock owes (one, unless its SIM_RATE_HZ differs), so their clocks stay together at
-any speedup and each stays lockstep.
+own. One world clock paces them all: world tick k is due at ``wall0 + k·dt/speedup`` (``dt`` the
+first vehicle's step), and every vehicle is stepped as many of its own ticks as its clock
+owes (one a world tick, unless its SIM_RATE_HZ differs), so their clocks stay together at any
+speedup and each stays lockstep. Paced, the fleet flies a mode period (``PACE_TICKS``, 20 ms
+at the default rates) at a time, as soon as its first tick is due: every compiled vehicle's
+stretch of it is one row of one call of the kernel (``chunk.ChunkBatch``), and the mode logic
+and telemetry then run vehicle by vehicle. So the fleet's clock leads the wall by less than a
+mode period, input takes effect at the next period, and telemetry leaves in bursts 50 times a
+second; a single vehicle (``server.Server``) keeps ticking one tick at a time.
 
 Input is read between world ticks from the links that are ready (one ``epoll`` over all of
 them, so a poll costs the same at N = 200 as at N = 1), and bounded by time, not by count: in
@@ -38,6 +43,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from quad_sitl.autopilot.flight import MODE_PERIOD_TICKS
 from quad_sitl.mavlink_io.server import (
     MAX_CATCH_UP_TICKS,
     LoopStats,
@@ -53,6 +59,8 @@ INPUT_SLICE_S = 1e-3  # wall s of input work for one vehicle in one poll
 INPUT_SHARE = 0.25  # the most of the loop's wall time one vehicle's input may take
 READ_BATCH = 8  # datagrams read and parsed at a time, between two looks at the clock
 MIN_PAUSE_S = 2e-4  # shorter pauses are saved up: parking costs a system call per link
+PACE_TICKS = MODE_PERIOD_TICKS  # world ticks a paced fleet flies at once, once the first is due
+STREAM_PHASES = 50  # the mode periods of a second (at the default rates) streams spread over
 
 
 @dataclass(eq=False)  # hashed by identity: the poll keys on it
@@ -76,9 +84,13 @@ class Fleet:
         if not members:
             raise ValueError("a fleet needs at least one vehicle")
         self.members = [Member(v, links) for v, links in members]
-        for m in self.members:
+        for i, m in enumerate(self.members):
             for link in m.links:
                 m.vehicle.add_link(link)
+            # Streams spread over the second's mode periods: sent all in one, a hundred
+            # vehicles' telemetry made that period's run of ticks late (measured).
+            v = m.vehicle
+            v.set_stream_phase((i % STREAM_PHASES) * PACE_TICKS * v.fc.dt)
         self._owner = {link: m for m in self.members for link in m.links}
         self._member_of = {id(m.vehicle): m for m in self.members}
         self.links = list(self._owner)
@@ -265,7 +277,12 @@ class Fleet:
                     deadline = wall0 + k * period
                     if start < deadline:
                         break
-                    limit = min(limit, ticks_due(start, wall0, period, k))
+                    # Those due, and on to the end of the mode period they fall in: flown
+                    # tick by tick, a fleet of hundreds would spend a vehicle's cost per tick
+                    # N times a millisecond; a period at a time, each vehicle's stretch is one
+                    # row of one kernel call (the module's docstring).
+                    due = k + ticks_due(start, wall0, period, k)
+                    limit = min(limit, -(-due // PACE_TICKS) * PACE_TICKS - k)
                 if n_end is not None:
                     limit = min(limit, n_end - k)
                 done = max(limit, 1)

@@ -87,6 +87,7 @@ class MavlinkVehicle:
         self.links: list = []
         self._rates: dict[int, dict[int, float]] = {}  # link index -> msg id -> interval s
         self._due: dict[int, dict[int, float]] = {}  # link index -> msg id -> next sim time
+        self.stream_phase = 0.0  # s: where each stream's schedule starts (set_stream_phase)
         self._wall_caps: dict[int, dict[int, WallCap]] = {}  # link -> msg id -> flood guard
         self._next_due = 0.0
         self.counters = {
@@ -121,9 +122,23 @@ class MavlinkVehicle:
         self._rates[i] = {
             mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in DEFAULT_RATES_HZ.items()
         }
-        self._due[i] = {mid: self.fc.t for mid in DEFAULT_RATES_HZ}
+        self._due[i] = {mid: self._first_due(self._rates[i][mid]) for mid in DEFAULT_RATES_HZ}
         self._wall_caps[i] = {}
         self._next_due = self.fc.t
+
+    def set_stream_phase(self, phase_s: float) -> None:
+        """Offset every stream's schedule by ``phase_s`` [s] (modulo its period), from now: a
+        fleet spreads its vehicles' streams over the mode periods of a second, so that their
+        telemetry does not all leave in the same one. 0 (the default) starts each at once."""
+        self.stream_phase = phase_s
+        for i, rates in self._rates.items():
+            self._due[i] = {mid: self._first_due(interval) for mid, interval in rates.items()}
+        self._next_due = self.fc.t
+
+    def _first_due(self, interval_s: float) -> float:
+        """When a stream of period ``interval_s`` starting now first goes out [s]."""
+        t = self.fc.t
+        return t + self.stream_phase % interval_s if interval_s > 0 else t
 
     def send(self, link, msg, body: bytes | None = None) -> None:
         """``msg`` on ``link``, with its next sequence number; ``body`` is its payload where
@@ -335,7 +350,7 @@ class MavlinkVehicle:
     def rebooted(self) -> None:
         """The simulation restarted at t = 0: streams, the failsafe and caches start over."""
         for i in self._due:
-            self._due[i] = {mid: 0.0 for mid in self._due[i]}
+            self._due[i] = {mid: self._first_due(self._rates[i][mid]) for mid in self._due[i]}
             self._wall_caps[i] = {}
         self._next_due = 0.0
         self._gcs_last = None
@@ -360,7 +375,7 @@ class MavlinkVehicle:
         if interval_s > 0:
             interval_s = max(interval_s, 1.0 / MAX_RATE_HZ)
         self._rates[i][msg_id] = interval_s
-        self._due[i][msg_id] = self.fc.t
+        self._due[i][msg_id] = self._first_due(interval_s)
         self._next_due = min(self._next_due, self.fc.t)
 
     def interval(self, link, msg_id: int) -> float:

@@ -219,6 +219,10 @@ def test_a_batched_fleet_flies_each_vehicle_as_it_flies_alone_message_for_messag
         Harness({"ARMING_CHECK": 0, **p}, system_id=i + 1, backend="numba")
         for i, p in enumerate(FLEET_PARAMS)
     ]
+    phases = [h.vehicle.stream_phase for h in in_fleet]
+    assert len(set(phases)) == 4  # a fleet spreads its vehicles' streams
+    for h, phase in zip(alone, phases, strict=True):
+        h.vehicle.set_stream_phase(phase)
 
     def run_alone(seconds):
         return [h.run(seconds) for h in alone]

@@ -136,7 +136,8 @@ def test_reproduce_writes_figures_and_tables(tmp_path):
 
 @pytest.mark.slow
 def test_bench_prints_every_figure():
-    args = "--duration 2 --backend compiled --realtime-seconds 3 --fleet-sizes 2 --soak-hours 0.01"
+    args = ("--duration 2 --backend compiled --realtime-seconds 3 --fleet-sizes 2 --soak-hours 0.01"
+            " --only items")  # fmt: skip
     r = run("bench", *args.split())
     assert r.returncode == 0, r.stderr
     for marker in (
@@ -169,3 +170,37 @@ def test_each_headless_command_defaults_to_its_fastest_backend_where_it_runs(mon
     assert cli.fastest_backend("reproduce") == ("compiled" if cli.numba_available() else "python")
     monkeypatch.setattr(cli, "numba_available", lambda: False)  # an install without [fast]
     assert cli.fastest_backend("reproduce") == "python"
+
+
+@pytest.mark.slow
+def test_bench_versus_prints_every_target_of_the_speed_issue_alone_without_arducopter():
+    r = run("bench", "--only", "versus", "--rounds", "1", "--versus-fleet-sizes", "2")
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    for marker in (
+        "V. against ArduCopter SITL (no --arducopter: quad-sitl alone)",
+        "the default install: run flies 'compiled' (meets the compiled vehicle)",
+        "on a cold cache",
+        "quad-sitl, default install",
+        "quad-sitl --backend python",
+        "CPU at 1x hovering",
+        "moonshot",
+        "--speedup 100, flying, MAVProxy and MAVSDK connected, default install",
+        "N = 2 ",
+        "2/2 hovering",
+        "largest N holding 1x",
+    ):
+        assert marker in out, (marker, out)
+    assert "ArduCopter SITL processes" not in out  # nothing measured of a binary not given
+
+
+def test_bench_refuses_an_arducopter_that_is_not_one(tmp_path):
+    r = run("bench", "--only", "versus", "--arducopter", str(tmp_path / "arducopter"))
+    assert r.returncode == 2 and "not an executable file" in r.stderr, r.stderr
+    fake = tmp_path / "arducopter"
+    fake.write_text("#!/bin/sh\n")
+    fake.chmod(0o755)
+    r = run("bench", "--only", "versus", "--arducopter", str(fake))
+    assert r.returncode == 2 and "in an ArduPilot source tree" in r.stderr, r.stderr
+    r = run("bench", "--versus-fleet-sizes", "300")
+    assert r.returncode == 2 and "each count must be in 1..254" in r.stderr, r.stderr

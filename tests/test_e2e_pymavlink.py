@@ -3,6 +3,7 @@
 import math
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -22,10 +23,14 @@ def test_identity_telemetry_and_status_line(vehicle):
     wait_for(m, None, lambda msg: seen.add(msg.get_type()) or len(seen) >= 14, 8)
     wait_for(m, "SYS_STATUS", lambda s: True, 2)  # another second: the status line counts
     assert {"ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYS_STATUS"} <= seen
-    out = v.output()
+    # The status line comes once a wall second after the clock starts; the compiled vehicle's
+    # clock starts after its code has loaded (BOOT), so the telemetry can be seen before it.
+    deadline = time.monotonic() + 5.0
+    while "clients 1" not in (out := v.output()) and time.monotonic() < deadline:
+        m.recv_match(blocking=True, timeout=0.2)
     assert "mavproxy.py --master=udpin:127.0.0.1:" in out and "mavlink_connection(" in out
     status = [line for line in out.splitlines() if line.startswith("t=")]
-    assert status and "LOITER" in status[-1] and "clients 1" in out
+    assert status and "LOITER" in status[-1] and "clients 1" in out, out
 
 
 def test_fly_takeoff_setpoint_land(vehicle):

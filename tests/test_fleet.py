@@ -41,7 +41,7 @@ def _fleet(tmp_path, n: int, *extra: str):
 @pytest.mark.parametrize(
     "extra, words",
     [
-        (["--count", "0"], "--count must be in 1..200"),
+        (["--count", "0"], "--count must be in 1..254"),
         (["--count", "2", "--out", "udp:127.0.0.1:14999"], "--out is for one vehicle"),
         (["--count", "2", "--sysid", "7"], "--sysid is for one vehicle"),
         (["--count", "2", "--each", "2:POS_X_KP=1"], "index 2 is not in 0..1"),
@@ -521,3 +521,47 @@ def test_a_batched_fleet_keeps_lockstep_at_any_speedup(tmp_path):
     assert at_1x[-1][2] > 2.0 and at_1x[-3] != at_1x[-2]  # flying, and the vehicles differ
     assert _scripted_fleet(tmp_path / "b", "10") == at_1x
     assert _scripted_fleet(tmp_path / "c", "max") == at_1x
+
+
+def test_a_paced_fleet_flies_a_mode_period_at_a_time_and_keeps_the_wall_clock(tmp_path):
+    """At 1x the fleet flies each mode period (20 ticks) as soon as its first tick is due:
+    its clock leads the wall by less than a period, and keeps it over the run."""
+    from quad_sitl.mavlink_io.fleet import PACE_TICKS
+
+    fleet, _ = _fleet(tmp_path, 3, "--speedup", "1")
+    ends, walls = [], []
+    fly = fleet.step
+
+    def step(n=1):
+        fly(n)
+        ends.append(fleet.world_tick)
+        walls.append(time.monotonic())
+
+    fleet.step = step
+    try:
+        fleet.run(2.0)
+    finally:
+        for link in fleet.links:
+            link.close()
+    assert PACE_TICKS == 20  # the mode period at the default rates
+    assert ends[-1] == 2000 and all(e % 20 == 0 for e in ends), ends[:10]
+    # the wall time each period's run ended, against the simulated time it reached: a lead
+    # of at most one period, never a lag of more than a few milliseconds
+    t0 = walls[0] - ends[0] * fleet.dt
+    leads = [e * fleet.dt - (w - t0) for e, w in zip(ends, walls, strict=True)]
+    assert max(leads) < PACE_TICKS * fleet.dt + 0.005 and min(leads) > -0.01, (
+        min(leads),
+        max(leads),
+    )
+    assert 1.95 < walls[-1] - walls[0] + ends[0] * fleet.dt < 2.05
+
+
+def test_a_fleet_spreads_its_vehicles_streams_over_the_second(tmp_path):
+    fleet, _ = _fleet(tmp_path, 60)
+    try:
+        phases = [m.vehicle.stream_phase for m in fleet.members]
+    finally:
+        for link in fleet.links:
+            link.close()
+    assert phases[0] == 0.0 and phases[1] == pytest.approx(0.02)
+    assert len(set(phases)) == 50 and phases[50] == 0.0 and max(phases) < 1.0

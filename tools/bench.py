@@ -699,10 +699,24 @@ def run_bench(
     realtime_s: float = 10.0,
     soak_hours: float = 0.25,
     fleet_sizes: tuple[int, ...] = (10, 25, 50, 100),
+    arducopter: Path | None = None,
+    only: str | None = None,
+    rounds: int = 3,
+    versus_sizes: tuple[int, ...] = (50, 100, 150, 200, 254),
 ) -> int:
     """Every figure of issue 16's targets (items 1-6) and the rest (7-10), each with its
-    target and a verdict."""
+    target and a verdict; then section V, issue 27's targets beside ArduCopter SITL's
+    figures where ``arducopter`` (its binary) is given (``tools/bench_versus.py``).
+    ``only``: "items" (0-10) or "versus" (V) alone; ``rounds`` and ``versus_sizes`` are
+    section V's (``bench_versus.run_versus``)."""
+    from quad_sitl.tools.bench_versus import run_versus
+
     print(f"quad-sitl bench, {time.strftime('%Y-%m-%d %H:%M')}; {_machine()}")
+    if only == "versus":
+        with tempfile.TemporaryDirectory(prefix="quad-sitl-bench-") as state:
+            run_versus(arducopter, state, versus_sizes, rounds=rounds)
+        return 0
+    versus: dict[str, float] = {}
     backends = ["python", "numba", "compiled"] if backend == "all" else [backend]
     if "compiled" in backends:  # compile now, once, so no vehicle below waits on it
         warm = Simulation(backend="compiled").warm_up()
@@ -748,6 +762,8 @@ def run_bench(
         else:
             for b in dict.fromkeys((backends[0], backends[-1])):
                 f_100 = measure_run("100", 500.0, state, with_clients=True, backend=b, fly=True)
+                if b == "compiled":
+                    versus["speedup_100"] = f_100
                 print(
                     f"2. run --speedup 100, flying, MAVProxy and MAVSDK connected ({b}): "
                     f"{f_100:.1f}x ({_verdict(abs(f_100 - 100) <= 5)} 100x ± 5 %)"
@@ -765,6 +781,7 @@ def run_bench(
             f"({_verdict(cpu <= 10)} 10 %), idle on the ground {rt['cpu_pct']:.1f} %"
         )
         single = rt["on_time_pct"]
+        versus["single_on_time"] = single
         print(
             f"4. run --count N at 1x, default telemetry, {realtime_s:g} s each (vehicles 1 and "
             f"N watched; single vehicle {single:.2f} % on time):"
@@ -847,4 +864,8 @@ def run_bench(
             f"{k['param_set_tick_ms']:.2f} ms ({_verdict(k['param_set_tick_ms'] < 10)} 10 ms); "
             f"still flying: {'yes' if k['flying'] else 'NO'}"
         )
+    if only != "items":
+        with tempfile.TemporaryDirectory(prefix="quad-sitl-bench-") as state:
+            run_versus(arducopter, state, versus_sizes, versus.get("single_on_time"),
+                       versus.get("speedup_100"), rounds)  # fmt: skip
     return 0

@@ -26,6 +26,7 @@ import shutil
 import socket
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -354,3 +355,140 @@ def fleet_hovering(n: int, state: str, settle_s: float = 6.0, window_s: float = 
         except subprocess.TimeoutExpired:
             proc.kill()
         clocks.close()
+
+
+# --- the section ------------------------------------------------------------------------------
+
+
+def _verdict(ok: bool) -> str:
+    return "meets" if ok else "MISSES"
+
+
+def compile_times() -> tuple[float, float]:
+    """(cold, warm) wall s to make the compiled vehicle's code ready in a fresh process: a
+    numba cache of its own, empty and then filled, so neither the install's cache nor this
+    process's is used."""
+    code = ("import time; t = time.perf_counter(); "
+            "from quad_sitl.autopilot.simulation import Simulation; "
+            "Simulation(backend='compiled').warm_up(); print(time.perf_counter() - t)")  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="bench-numba-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        out = []
+        for _ in range(2):
+            r = subprocess.run([sys.executable, "-P", "-c", code], env=env, capture_output=True,
+                               text=True, timeout=600, check=True)  # fmt: skip
+            out.append(float(r.stdout.split()[-1]))
+    return out[0], out[1]
+
+
+def _arducopter_version(binary: Path) -> str:
+    """The source tree's commit, where git can tell it."""
+    try:
+        r = subprocess.run(["git", "-C", str(binary.parents[3]), "rev-parse", "HEAD"],
+                           capture_output=True, text=True, timeout=10)  # fmt: skip
+    except (OSError, subprocess.TimeoutExpired):
+        return "commit unknown"
+    return f"commit {r.stdout.strip()[:12]}" if r.returncode == 0 else "commit unknown"
+
+
+def run_versus(
+    binary: Path | None,
+    state: str,
+    fleet_sizes: tuple[int, ...] = (50, 100, 150, 200, MAX_FLEET),
+    single_on_time: float | None = None,
+    speedup_100: float | None = None,
+    rounds: int = ROUNDS,
+) -> None:
+    """Print section V: every target of issue 27 with its verdict, beside ArduCopter's figures
+    where ``binary`` is given. ``single_on_time`` [%] and ``speedup_100`` [x] come from the
+    bench's items 3 and 2 when it ran them; they are measured here otherwise."""
+    from quad_sitl.sitl.compiled import default_backend, numba_installed
+    from quad_sitl.tools import bench
+
+    root = Path(state)
+    ac = binary is not None
+    where = f"{binary}, {_arducopter_version(binary)}" if ac else "no --arducopter: quad-sitl alone"
+    print(f"V. against ArduCopter SITL ({where}), in one run:")
+    backend = default_backend()
+    cold, warm = compile_times() if numba_installed() else (math.nan, math.nan)
+    print(f"   the default install: run flies {backend!r} ({_verdict(backend == 'compiled')} "
+          f"the compiled vehicle); its code ready in {cold:.1f} s on a cold cache (the first "
+          f"run after an install, heartbeating BOOT), {warm:.2f} s warm")  # fmt: skip
+    kinds = (["arducopter"] if ac else []) + ["quad-sitl", "python"]
+    figures = {k: Figures(k) for k in kinds}
+    for r in range(rounds):
+        for k in kinds:
+            figures[k].ready_s.append(measure_ready(k, binary, root / f"ready-{k}-{r}"))
+            figures[k].rates.append(measure_flying(k, binary, root / f"fly-{k}-{r}"))
+    for k in kinds:
+        figures[k].cpu_pct = measure_cpu_hovering(k, binary, root / f"cpu-{k}")
+    names = {"arducopter": "ArduCopter SITL", "quad-sitl": "quad-sitl, default install",
+             "python": "quad-sitl --backend python"}  # fmt: skip
+    print("   ready to arm after launch (wall, at max) and flying at its maximum (GUIDED, "
+          f"5 m, streams at {STREAM_HZ} Hz; {rounds} rounds in turn, median (range)):")  # fmt: skip
+    for k in kinds:
+        f = figures[k]
+        print(
+            f"     {names[k]:<28} ready {statistics.median(f.ready_s):5.2f} s   flying "
+            f"{f.rate_text():<16} CPU at 1x hovering {f.cpu_pct:5.1f} % of a core"
+        )
+    quad, py = figures["quad-sitl"], figures["python"]
+    if ac:
+        a = figures["arducopter"].rate
+        print(
+            f"     default install {quad.rate / a:.1f}x ArduCopter's rate "
+            f"({_verdict(quad.rate >= TARGET_DEFAULT_RATIO * a)} {TARGET_DEFAULT_RATIO:g}x); "
+            f"the readable path {py.rate / a:.2f}x ({_verdict(py.rate >= a)} 1x)"
+        )
+    print(
+        f"     moonshot: {quad.rate:.0f}x real time ({_verdict(quad.rate >= MOONSHOT)} "
+        f"{MOONSHOT:g}x)"
+    )
+    if speedup_100 is None:
+        speedup_100 = bench.measure_run("100", 500.0, state, with_clients=True,
+                                        backend=backend, fly=True)  # fmt: skip
+    print(
+        f"   --speedup 100, flying, MAVProxy and MAVSDK connected, default install: "
+        f"{speedup_100:.1f}x ({_verdict(abs(speedup_100 - 100) <= 5)} 100x ± 5 %)"
+    )
+    if single_on_time is None:
+        single_on_time = bench._on_time(10.0, state)
+    print(
+        f"   at 1x, run --count N hovering in GUIDED, default telemetry to a ground station "
+        f"(one vehicle alone: {single_on_time:.2f} % of ticks on time):"
+    )
+    largest, at_100 = 0, None
+    for n in fleet_sizes:
+        f = fleet_hovering(n, state)
+        holds = (
+            f["heard"] == n
+            and f["hovering"] == n
+            and abs(f["slowest"] - 1) <= CLOCK_TOLERANCE
+            and abs(f["fastest"] - 1) <= CLOCK_TOLERANCE
+            and single_on_time - f["on_time_pct"] <= ON_TIME_POINTS
+        )
+        largest = n if holds else largest
+        if n == 100:
+            at_100 = holds
+        print(
+            f"     N = {n:<4} clocks {f['slowest']:.4f}-{f['fastest']:.4f}x wall, "
+            f"{f['hovering']}/{n} hovering, on time {f['on_time_pct']:.2f} % "
+            f"({_verdict(holds)} every clock within 1 % and 1 point)"
+        )
+        if not holds:
+            break
+    if at_100 is not None:
+        print(f"     N = 100: {_verdict(at_100)} the target")
+    print(
+        f"     largest N holding 1x: {largest or 'none'} of {', '.join(map(str, fleet_sizes))}"
+        f" (--count allows {MAX_FLEET}: system ids 1..254)"
+    )
+    if ac:
+        held, notes = arducopter_instances(binary)
+        ratio = largest / held if held else math.inf
+        print(f"     ArduCopter SITL processes holding 1x (on the ground, each clock within "
+              f"1 %): {held} ({notes}); quad-sitl {ratio:.1f}x as many "
+              f"({_verdict(ratio >= TARGET_INSTANCES_RATIO)} {TARGET_INSTANCES_RATIO:g}x"
+              + (f": {TARGET_INSTANCES_RATIO * held:.0f} vehicles, past the {MAX_FLEET} system"
+                 " ids one ground station tells apart)" if TARGET_INSTANCES_RATIO * held >
+                 MAX_FLEET else ")"))  # fmt: skip

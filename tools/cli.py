@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -192,13 +193,36 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from quad_sitl.tools.bench_sweep import run_sweep_bench
 
         return run_sweep_bench(args.sweep, args.cluster_samples, args.max_workers)
+    sizes = _counts("--fleet-sizes", args.fleet_sizes)
+    versus_sizes = _counts("--versus-fleet-sizes", args.versus_fleet_sizes)
+    if args.rounds < 1:
+        raise UserError(f"--rounds must be at least 1, got {args.rounds}")
+    binary = None
+    if args.arducopter:
+        binary = Path(args.arducopter).resolve()
+        if not (binary.is_file() and os.access(binary, os.X_OK)):
+            raise UserError(f"--arducopter {args.arducopter}: not an executable file")
+        if not (binary.parents[3] / "Tools/autotest/default_params/copter.parm").is_file():
+            raise UserError(
+                f"--arducopter {args.arducopter}: expected build/sitl/bin/arducopter "
+                "in an ArduPilot source tree (its copter.parm is read from there)"
+            )
+    return run_bench(args.duration, args.backend, args.realtime_seconds, args.soak_hours, sizes,
+                     arducopter=binary, only=args.only, rounds=args.rounds,
+                     versus_sizes=versus_sizes)  # fmt: skip
+
+
+def _counts(flag: str, text: str) -> tuple[int, ...]:
+    """Vehicle counts like ``10,25``, each one that ``run --count`` takes."""
+    from quad_sitl.tools.run import MAX_COUNT
+
     try:
-        sizes = tuple(int(n) for n in args.fleet_sizes.split(","))
+        sizes = tuple(int(n) for n in text.split(","))
     except ValueError:
-        raise UserError(f"--fleet-sizes {args.fleet_sizes!r}: expected counts like 10,25") from None
-    if not all(1 <= n <= 200 for n in sizes):
-        raise UserError(f"--fleet-sizes {args.fleet_sizes!r}: each count must be in 1..200")
-    return run_bench(args.duration, args.backend, args.realtime_seconds, args.soak_hours, sizes)
+        raise UserError(f"{flag} {text!r}: expected counts like 10,25") from None
+    if not all(1 <= n <= MAX_COUNT for n in sizes):
+        raise UserError(f"{flag} {text!r}: each count must be in 1..{MAX_COUNT}")
+    return sizes
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -436,6 +460,31 @@ def build_parser() -> argparse.ArgumentParser:
         default="10,25,50,100",
         metavar="N,N,...",
         help="vehicle counts of item 4, run --count N at 1x (default 10,25,50,100)",
+    )
+    p.add_argument(
+        "--arducopter",
+        metavar="PATH",
+        help="ArduCopter SITL's build/sitl/bin/arducopter: measure it side by side (section V)",
+    )
+    p.add_argument(
+        "--only",
+        choices=["items", "versus"],
+        help="one part alone: items 0-10, or versus (section V, issue 27's targets beside "
+        "ArduCopter SITL's figures)",
+    )
+    p.add_argument(
+        "--rounds",
+        type=int,
+        default=3,
+        metavar="N",
+        help="section V: rounds of the ready and flying figures, in turn (default 3)",
+    )
+    p.add_argument(
+        "--versus-fleet-sizes",
+        default="50,100,150,200,254",
+        metavar="N,N,...",
+        help="section V: run --count N hovering at 1x, until one does not hold "
+        "(default 50,100,150,200,254)",
     )
     p.add_argument("--cluster-samples", type=int, default=8000, metavar="N")
     p.add_argument("--max-workers", type=int, default=4, metavar="N")

@@ -30,6 +30,11 @@ GCS_PORT = 14550
 SDK_PORT = 14540
 
 
+# Vehicle i of a fleet is system id 1+i, and 255 is the ground station's: one ground station
+# tells 254 vehicles apart on one port.
+MAX_COUNT = 254
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--instance",
@@ -182,8 +187,8 @@ def build_fleet(args: argparse.Namespace):
     from quad_sitl.mavlink_io.fleet import Fleet
 
     n = args.count
-    if not 1 <= n <= 200:
-        raise InputError(f"--count must be in 1..200, got {n}")
+    if not 1 <= n <= MAX_COUNT:
+        raise InputError(f"--count must be in 1..{MAX_COUNT}, got {n}")
     for flag, given in (("--out", args.out), ("--listen", args.listen), ("--sysid", args.sysid),
                         ("--instance", args.instance), ("--mission", args.mission),
                         ("--view", args.view)):  # fmt: skip

@@ -55,7 +55,7 @@ from quad_sitl.sitl.dynamics import rotor_inputs
 from quad_sitl.sitl.jit_cache import drop_stale
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _fly(S, P, D, first, ns):
     """``ns[i]`` ticks of ``batch._tick`` on each state row ``S[i]``, with parameter row
     ``P[i]`` and disturbance table ``D[first[i]:first[i + 1]]``. One vehicle's chunk is the

@@ -106,6 +106,7 @@ class Fleet:
         self.running = True
         self.world_tick = 0
         self.batch = None  # chunk.ChunkBatch: the compiled vehicles' chunks, flown together
+        self._reporting: tuple[dict, deque] | None = None  # a report, and who is still to hear it
 
     @property
     def vehicles(self) -> list[MavlinkVehicle]:
@@ -122,7 +123,16 @@ class Fleet:
         elif self._parked:
             timeout = min(timeout, self._parked[0][0] - now)
         ready: dict[Member, list] = {}
-        for key, _ in self._poller.select(max(timeout, 0.0)):
+        # epoll waits whole milliseconds, rounded up: a wait for a deadline 0.3 ms away woke
+        # 1-2 ms late, and the run of ticks after it started late (measured). Whole ms are
+        # waited on the links; under one, a sleep (its clock is finer) and then a look.
+        wait = max(timeout, 0.0)
+        whole = math.floor(wait * 1e3) * 1e-3
+        events = self._poller.select(whole)
+        if not events and 0.0 < wait < 1e-3:
+            time.sleep(wait)
+            events = self._poller.select(0)
+        for key, _ in events:
             ready.setdefault(key.data, []).append(key.fileobj)
         for m in self._backlog - ready.keys():
             ready[m] = []
@@ -289,6 +299,8 @@ class Fleet:
                 self.step(done)
                 ran += done
                 stats.ran(start, done, deadline if paced else None, period)
+            if self._reporting is not None:
+                self._report_some()
             now = time.monotonic()
             stats.busy_s += now - busy0
             if paced:
@@ -300,10 +312,10 @@ class Fleet:
                 summary["clock_err_ms"] = (
                     1e3 * (world_t - (now - wall0) * self.speedup) if paced else 0.0
                 )
-                for m in self.members:
-                    if m.failed is None:
-                        m.vehicle.telemetry.load_percent = summary["load_pct"]
-                        self._guard(m, m.vehicle.loop_report, summary)
+                # Told to the vehicles a share at a time over the next runs of ticks: all at
+                # once, 254 vehicles' reports (eight values on two links each) took a run's
+                # worth of time and made the next one late (measured).
+                self._reporting = (summary, deque(m for m in self.members if m.failed is None))
                 if paced:
                     lag = now - (wall0 + (self.world_tick - tick0) * period)
                     said = self.pace.update(summary["speedup"], lag)
@@ -314,6 +326,18 @@ class Fleet:
                 if every_second is not None:
                     every_second(self, summary)
                 stats.reset(world_t, now)
+
+    def _report_some(self) -> None:
+        """The last second's loop figures to the next share of the vehicles (all of them
+        within STREAM_PHASES runs of ticks, a second at 1x)."""
+        summary, waiting = self._reporting
+        for _ in range(min(len(waiting), -(-len(self.members) // STREAM_PHASES))):
+            m = waiting.popleft()
+            if m.failed is None:
+                m.vehicle.telemetry.load_percent = summary["load_pct"]
+                self._guard(m, m.vehicle.loop_report, summary)
+        if not waiting:
+            self._reporting = None
 
     def _guard(self, m: Member, fn: Callable, *args):
         """``fn(*args)``, or None when it raised (and the vehicle is stopped)."""

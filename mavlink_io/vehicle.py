@@ -17,7 +17,7 @@ from collections.abc import Callable
 from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from quad_sitl.autopilot.flight import FlightController
+from quad_sitl.autopilot.flight import MODE_PERIOD_TICKS, FlightController
 from quad_sitl.autopilot.mission import MissionFiles
 from quad_sitl.autopilot.params import SPECS
 from quad_sitl.mavlink_io import commands, identity, packer, setpoints
@@ -136,9 +136,15 @@ class MavlinkVehicle:
         self._next_due = self.fc.t
 
     def _first_due(self, interval_s: float) -> float:
-        """When a stream of period ``interval_s`` starting now first goes out [s]."""
-        t = self.fc.t
-        return t + self.stream_phase % interval_s if interval_s > 0 else t
+        """When a stream of period ``interval_s`` starting now first goes out [s]: at the next
+        mode update (now, at boot), then its phase. On that grid a stream whose period is a
+        whole number of mode periods (50, 25, 10, 5, 2, 1 Hz...) never ends a compiled chunk
+        early; started at the instant of its request, each cut one in two every period
+        (measured: a fifth of the chunks flat out)."""
+        fc = self.fc
+        k, g = fc.tick, MODE_PERIOD_TICKS
+        start = -(-k // g) * g * fc.dt
+        return start + self.stream_phase % interval_s if interval_s > 0 else start
 
     def send(self, link, msg, body: bytes | None = None) -> None:
         """``msg`` on ``link``, with its next sequence number; ``body`` is its payload where

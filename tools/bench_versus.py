@@ -172,6 +172,8 @@ class _Clocks:
             self.sel.register(s, selectors.EVENT_READ, i)
             self.socks.append(s)
         self.parsers = [mavlink.MAVLink(None) for _ in ports]
+        for parser in self.parsers:  # a datagram cut short at start-up is skipped, not fatal
+            parser.robust_parsing = True
         self.gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         self.peers: list[dict[int, tuple]] = [{} for _ in ports]  # sysid -> address
         self.samples: dict[tuple[int, int], list[tuple[float, float]]] = {}

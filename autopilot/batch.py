@@ -219,15 +219,27 @@ def param_row(p: ParameterSet, nominal: Airframe, plant: Airframe, dist: Disturb
 def put_reference(q: np.ndarray, r: Reference, lxy: ShaperLimits, lz: ShaperLimits) -> None:
     """Write the reference ``r`` into parameter row ``q``: its targets and kinds, and the
     shaper limits it flies under (its own, else ``lxy`` and ``lz``: Cascade.limits_for)."""
+    put_reference_values(q, reference_values(r, lxy, lz))
+
+
+def reference_values(r: Reference, lxy: ShaperLimits, lz: ShaperLimits) -> tuple:
+    """What ``put_reference`` writes, as one tuple: a caller that flies the same reference
+    again (a vehicle between two mode updates that changed nothing) can compare it and
+    skip the write, which costs more than the comparison (numpy converts each tuple)."""
     lxy, lz = r.limits_xy or lxy, r.limits_z or lz
     ly = r.limits_y or lxy
-    q[REF : REF + 4] = (r.x, r.y, r.z, r.psi)
-    q[LIM_Y : LIM_Y + 5] = (ly.vel_up, ly.vel_dn, ly.acc_max, ly.k, ly.w_f)
-    # REF_MORE, REF_KINDS, LIM_XY and LIM_Z lie end to end: one assignment
-    q[REF_MORE:ARMED] = (r.phi, r.theta, r.vx, r.vy, r.vz, r.thrust, r.psi_rate,
-                         r.xy, r.z_mode, r.yaw,
-                         lxy.vel_up, lxy.vel_dn, lxy.acc_max, lxy.k, lxy.w_f,
-                         lz.vel_up, lz.vel_dn, lz.acc_max, lz.k, lz.w_f)  # fmt: skip
+    return (r.x, r.y, r.z, r.psi,
+            ly.vel_up, ly.vel_dn, ly.acc_max, ly.k, ly.w_f,
+            r.phi, r.theta, r.vx, r.vy, r.vz, r.thrust, r.psi_rate, r.xy, r.z_mode, r.yaw,
+            lxy.vel_up, lxy.vel_dn, lxy.acc_max, lxy.k, lxy.w_f,
+            lz.vel_up, lz.vel_dn, lz.acc_max, lz.k, lz.w_f)  # fmt: skip
+
+
+def put_reference_values(q: np.ndarray, v: tuple) -> None:
+    """Write ``reference_values``' tuple ``v`` into parameter row ``q``."""
+    q[REF : REF + 4] = v[0:4]
+    q[LIM_Y : LIM_Y + 5] = v[4:9]
+    q[REF_MORE:ARMED] = v[9:]  # REF_MORE, REF_KINDS, LIM_XY and LIM_Z lie end to end
 
 
 class BatchSimulation:

@@ -23,6 +23,7 @@ steps at its own period (a chunk never crosses it).
 from __future__ import annotations
 
 import math
+import operator
 
 import numba
 import numpy as np
@@ -47,7 +48,8 @@ from quad_sitl.autopilot.batch import (
     U,
     X,
     param_row,
-    put_reference,
+    put_reference_values,
+    reference_values,
 )
 from quad_sitl.autopilot.cascade import AttitudeTarget
 from quad_sitl.autopilot.compensator import CHANNELS
@@ -84,8 +86,9 @@ class Chunk:
     def __init__(self) -> None:
         self._S = np.zeros((1, N_STATE))  # the kernel's rows: this vehicle's alone
         self.s = self._S[0]
-        self._P: np.ndarray = np.zeros((1, batch.N_PARAM))
-        self._p: np.ndarray | None = None
+        self._p: np.ndarray | None = None  # the parameter row, and the kernel's view of it
+        self._P: np.ndarray | None = None
+        self._reference: tuple | None = None  # what the row's reference columns hold
         self._first = np.array([0, 1])  # its table's rows in D, for the kernel
         self._ns = np.zeros(1, dtype=np.int64)
         self._key: tuple | None = None
@@ -123,7 +126,7 @@ class Chunk:
 
     def fly(self, sim, n: int) -> None:
         """``n`` ticks of ``sim`` in one call of the kernel (``Simulation.chunkable``)."""
-        self._P[0] = self.load(sim, n, self.s)
+        self.load(sim, n, self.s)  # the row is _P's: the kernel reads it as it is
         table = self._table
         self._first[1] = table.shape[0]
         self._ns[0] = n
@@ -154,10 +157,18 @@ class Chunk:
             self._key = key
             self._p = param_row(sim.params, sim.nominal, plant.airframe, sim.disturbance)
             self._p[PLANT + 8] = plant.speed_limit  # Plant.step clips to it
+            self._P = self._p.reshape(1, -1)
+            self._reference = None
         q = self._p
-        c = sim.cascade
-        lxy, _, lz = c.shaper_limits
-        put_reference(q, sim.reference, lxy, lz)
+        lxy, _, lz = sim.cascade.shaper_limits
+        reference = reference_values(sim.reference, lxy, lz)
+        # Hovering, most chunks fly the very same values again (the same objects, which the
+        # modes did not touch): the write is skipped. Values only equal are written: 0.0 and
+        # -0.0 compare equal, and atan2 tells them apart.
+        last = self._reference
+        if last is None or not all(map(operator.is_, reference, last)):
+            put_reference_values(q, reference)
+            self._reference = reference
         q[ARMED] = 1.0 if sim.armed else 0.0
         return q
 

@@ -88,6 +88,8 @@ class MavlinkVehicle:
         self._rates: dict[int, dict[int, float]] = {}  # link index -> msg id -> interval s
         self._due: dict[int, dict[int, float]] = {}  # link index -> msg id -> next sim time
         self.stream_phase = 0.0  # s: where each stream's schedule starts (set_stream_phase)
+        self._due_key: tuple[float, float] | None = None  # (due time, dt) of _due_tick
+        self._due_tick = 0  # the tick the next stream falls due on
         self._wall_caps: dict[int, dict[int, WallCap]] = {}  # link -> msg id -> flood guard
         self._next_due = 0.0
         self.counters = {
@@ -247,18 +249,22 @@ class MavlinkVehicle:
     def _ticks_until(self, t_due: float) -> int:
         """The fewest ticks (at least 1) after which ``fc.t + DUE_SLACK_S >= t_due``, as
         ``_stream`` tests it (without the slack a due time a rounding above a tick's split the
-        chunk one tick after it: a 1-tick and a 19-tick stretch for one 20)."""
+        chunk one tick after it: a 1-tick and a 19-tick stretch for one 20). The tick it falls
+        on is kept until the due time moves: most stretches ask for the same one again."""
         if t_due == math.inf:
             return GCS_CHECK_TICKS
-        t_due -= DUE_SLACK_S
         fc = self.fc
         k, dt = fc.tick, fc.dt
-        m = max(1, min(GCS_CHECK_TICKS, math.ceil(t_due / dt - k)))
-        while m > 1 and (k + m - 1) * dt >= t_due:
-            m -= 1
-        while (k + m) * dt < t_due:
-            m += 1
-        return m
+        if (t_due, dt) != self._due_key:
+            self._due_key = (t_due, dt)
+            t = t_due - DUE_SLACK_S
+            due = math.ceil(t / dt)
+            while (due - 1) * dt >= t:
+                due -= 1
+            while due * dt < t:
+                due += 1
+            self._due_tick = due
+        return max(1, min(GCS_CHECK_TICKS, self._due_tick - k))
 
     def _after_ticks(self) -> None:
         fc = self.fc

@@ -219,7 +219,9 @@ class Simulation:
                                    "python")  # fmt: skip
                 return time.perf_counter() - t0
 
-            warm_up_plant()
+            # The model flown: a cold cache compiles the other (SIM_MODEL) in 0.9 s more,
+            # which the first run after an install would wait for and most never fly.
+            warm_up_plant((MODEL_NAMES[self.params["SIM_MODEL"]],))
             if self.backend == "compiled":
                 warm_up()
                 self._chunk = Chunk()

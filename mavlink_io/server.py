@@ -44,7 +44,7 @@ BOOT_SAY_AFTER_S = 0.5  # wall s of compiling before the vehicle says it is comp
 # and than MAVSDK's and QGroundControl's retries of a command (1.5 s and 3.6 s).
 BOOT_INPUT_MAX_AGE_S = 5.0
 BOOT_HELD_MAX = 1000  # messages kept from BOOT at most; the oldest go first
-COMPILING_TEXT = "Compiling the flight code (numba): a minute or two after an install"
+COMPILING_TEXT = "Compiling the flight code (numba): about 10 s after an install"
 
 
 @dataclass

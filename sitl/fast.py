@@ -165,8 +165,9 @@ class CompiledStep:
         return self._f(x, omega, q, self._p, self._dt)
 
 
-def warm_up() -> None:
-    """Compile (or load from the cache) the step of each model."""
+def warm_up(models: tuple[str, ...] = tuple(_STEP)) -> None:
+    """Compile (or load from the cache) the step of each of ``models`` (default: both). A
+    vehicle warms the model it flies; the other compiles on its first step, if it comes."""
     x, w, q = (0.0,) * 12, (0.0,) * 4, (0.0,) * 6  # the types Plant.step passes
-    for step in _STEP.values():
-        step(x, w, q, np.ones(8), 1e-3)
+    for model in models:
+        _STEP[model](x, w, q, np.ones(8), 1e-3)

@@ -184,7 +184,9 @@ def test_speedup_keeps_peer_timers_sane(vehicle):
     )
     m = connect(v.port)
     m.mav.heartbeat_send(6, 8, 0, 0, 0)
-    t0_wall, t0_sim = time.monotonic(), wait_for(m, "ATTITUDE", lambda a: True, 2).time_boot_ms
+    # 5 s: the compiled vehicle heartbeats BOOT while its code loads (about 0.5 s, more on a
+    # busy machine), and streams only once its clock runs
+    t0_wall, t0_sim = time.monotonic(), wait_for(m, "ATTITUDE", lambda a: True, 5).time_boot_ms
     command(m, 176, 1, 4)
     command(m, 400, 1)
     command(m, 22, 0, 0, 0, 0, 0, 0, 3.0)

@@ -34,7 +34,7 @@ from quad_sitl.autopilot.experiment import hover_state
 from quad_sitl.autopilot.simulation import Simulation
 from quad_sitl.mavlink_io.links import free_udp_block, free_udp_port
 from quad_sitl.tools.child import cli_command
-from quad_sitl.tools.selftest import ack, start_vehicle
+from quad_sitl.tools.selftest import ack, start_vehicle, stop
 
 TARGET_HEADLESS = 1000.0  # x real time (time issue; the foundation issue asked for 100)
 TARGET_MAX = 1000.0  # x real time: one vehicle flying at --speedup max (issue 16)
@@ -479,11 +479,7 @@ def measure_fleet(
             out[f"rate_{i}"] = (last.time_boot_ms - f.time_boot_ms) / 1000 / (time.monotonic() - w0)
         return out
     finally:
-        proc.terminate()
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop(proc)
         for m in links.values():
             m.close()
 

@@ -34,6 +34,7 @@ from pathlib import Path
 
 from quad_sitl.mavlink_io.links import free_udp_block, free_udp_port
 from quad_sitl.tools.child import cli_command
+from quad_sitl.tools.selftest import stop
 
 FLY_S = 8.0  # wall s over which a flying rate is measured
 ROUNDS = 3
@@ -351,11 +352,7 @@ def fleet_hovering(n: int, state: str, settle_s: float = 6.0, window_s: float = 
             else math.nan,
         }
     finally:
-        proc.terminate()
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop(proc)
         clocks.close()
 
 

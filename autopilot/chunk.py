@@ -275,11 +275,10 @@ class ChunkBatch:
         self.calls = 0  # kernel calls made, and the rows they flew (for the bench and tests)
         self.rows = 0
 
-    def fly(self, flights: list[tuple[object, int]], failed=None) -> list[bool]:
+    def fly(self, flights: list[tuple[object, int]], failed) -> list[bool]:
         """Fly each ``(sim, n)``: ``n`` ticks of ``sim``, for which ``sim.chunkable(n)``.
         Returns which were flown. A row that raises as it is packed or unpacked is not (or no
-        longer) that vehicle's truth: ``failed(j, exc)`` is told, and the others fly on.
-        Without ``failed`` the exception propagates."""
+        longer) that vehicle's truth: ``failed(j, exc)`` is told, and the others fly on."""
         k = len(flights)
         if k > self._S.shape[0]:
             size = max(k, 2 * self._S.shape[0])
@@ -298,8 +297,6 @@ class ChunkBatch:
                 ns[j] = n
                 tables.append(chunk._table)
             except Exception as exc:
-                if failed is None:
-                    raise
                 failed(j, exc)
                 flown[j] = False
                 ns[j] = 0  # flies no tick, with an empty table
@@ -313,8 +310,6 @@ class ChunkBatch:
             try:
                 sim._chunk.store(sim, n, S[j])
             except Exception as exc:
-                if failed is None:
-                    raise
                 failed(j, exc)
                 flown[j] = False
         self.calls += 1

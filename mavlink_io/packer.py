@@ -20,6 +20,7 @@ ground station measures the link's loss from its gaps.
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Callable
 
@@ -27,16 +28,12 @@ from fastcrc import crc16
 
 _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
-_GETTERS: dict[type, Callable[[object], tuple]] = {}
 
 
 def payload(msg) -> bytes:
     """``msg``'s MAVLink 2 payload, its trailing zeros stripped (one byte kept)."""
     cls = type(msg)
-    getter = _GETTERS.get(cls)
-    if getter is None:
-        getter = _GETTERS[cls] = _getter(cls)
-    body = cls.unpacker.pack(*getter(msg))
+    body = cls.unpacker.pack(*_getter(cls)(msg))
     return body.rstrip(b"\0") or body[:1]
 
 
@@ -62,6 +59,7 @@ def frame(mav, msg, body: bytes | None = None) -> bytes:
     return data
 
 
+@functools.cache  # one per message class, made at its first send
 def _getter(cls) -> Callable[[object], tuple]:
     """A function returning the field values of a message of class ``cls`` in wire order,
     arrays spread (char arrays stay one ``bytes``), as its generated ``pack`` passes them to

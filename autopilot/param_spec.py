@@ -9,6 +9,13 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+from quad_sitl.sitl.errors import InputError
+
+
+class ParameterError(InputError):
+    """A refused parameter name or value; the message is meant for the user."""
+
+
 INT_ENCODABLE = 2**24  # the largest range of integers a float32 carries exactly (C-cast)
 
 

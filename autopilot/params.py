@@ -17,15 +17,12 @@ from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import replace
 from pathlib import Path
 
-from quad_sitl.autopilot.param_spec import INT_ENCODABLE, ParamSpec, as_float32
+from quad_sitl.autopilot.param_spec import INT_ENCODABLE, ParameterError, ParamSpec, as_float32
 from quad_sitl.autopilot.param_spec import p as _p
 from quad_sitl.autopilot.params_copter import COPTER, INT8_NAMES, INT16_NAMES
-from quad_sitl.sitl.errors import InputError
+from quad_sitl.autopilot.params_px4 import PX4
 
-
-class ParameterError(InputError):
-    """A refused parameter name or value; the message is meant for the user."""
-
+__all__ = ["ParameterError", "ParameterSet"]  # ParameterError is param_spec's, re-exported
 
 # Table I of the paper, with the units the controllers give them (see autopilot/position.py
 # and autopilot/attitude.py). x, y, z, phi, theta, psi of the paper.
@@ -196,13 +193,29 @@ def _ardupilot_width(s: ParamSpec) -> ParamSpec:
     return replace(s, bits=bits) if s.kind is int and bits != s.bits else s
 
 
+# PARAMS is the ArduCopter personality's table (its parameter list, in this order); PX4's
+# names (params_px4.py) are held beside them and listed by the PX4 personality alone.
 PARAMS: tuple[ParamSpec, ...] = tuple(map(_ardupilot_width, _GAINS + _SETTINGS + COPTER))
+OWN_PARAMS: tuple[ParamSpec, ...] = tuple(_GAINS + _SETTINGS)  # the project's, in both
+ALL_PARAMS: tuple[ParamSpec, ...] = PARAMS + PX4
 GAIN_NAMES: tuple[str, ...] = tuple(p.name for p in _GAINS)
-SPECS: Mapping[str, ParamSpec] = {p.name: p for p in PARAMS}
+SPECS: Mapping[str, ParamSpec] = {p.name: p for p in ALL_PARAMS}
 DISTURBANCE_KINDS = ("none", "step", "sine", "random")
 
+
+def listed(autopilot: str = "ardupilot") -> tuple[str, ...]:
+    """The parameters an identity lists, in its order: ArduCopter's table (``PARAMS``), or
+    PX4's names and the project's own, alphabetically, as PX4 lists its parameters. The
+    flight code's ArduCopter names are not in PX4's list: PX4's drive them
+    (``params_px4.derive``)."""
+    if autopilot == "px4":
+        return tuple(sorted([s.name for s in PX4] + [s.name for s in OWN_PARAMS]))
+    return tuple(s.name for s in PARAMS)
+
+
 _NAME_RE = re.compile(r"^[A-Z][A-Z0-9_]{0,15}$")
-assert all(_NAME_RE.match(p.name) for p in PARAMS)
+assert all(_NAME_RE.match(p.name) for p in ALL_PARAMS)
+assert len(SPECS) == len(ALL_PARAMS), "a PX4 name repeats an ArduCopter one"
 
 
 def spec(name: str) -> ParamSpec:
@@ -253,7 +266,7 @@ class ParameterSet:
     """
 
     def __init__(self, values: Mapping[str, object] | None = None) -> None:
-        self._values: dict[str, float | int] = {p.name: p.default for p in PARAMS}
+        self._values: dict[str, float | int] = {p.name: p.default for p in ALL_PARAMS}
         self.version = 0
         if values:
             self.update(values)
@@ -379,7 +392,7 @@ def read_param_file(path: str | Path, warnings: list[str] | None = None) -> dict
             if name in RESCALED and not ours_before_2:
                 hint = f" ({name} is in {SPECS[name].unit}, as ArduPilot's, since format 2)"
             raise ParameterError(f"{path}:{lineno}: {exc}{hint}") from None
-    check_consistency({**{p.name: p.default for p in PARAMS}, **out})
+    check_consistency({**{p.name: p.default for p in ALL_PARAMS}, **out})
     return out
 
 

@@ -57,7 +57,10 @@ def on_command_int(vehicle, link, msg) -> None:
 
 def on_set_mode(vehicle, link, msg) -> None:
     """The SET_MODE message; acked like ArduPilot, as COMMAND_ACK for command 11."""
-    result, text = _set_mode(vehicle, msg.base_mode, msg.custom_mode)
+    if vehicle.px4 is not None:
+        result, text = vehicle.px4.set_mode(msg.base_mode, msg.custom_mode)
+    else:
+        result, text = _set_mode(vehicle, msg.base_mode, msg.custom_mode)
     _ack(vehicle, link, msg, M.MAVLINK_MSG_ID_SET_MODE, result, text)
 
 
@@ -81,7 +84,10 @@ def _run(vehicle, link, msg, cmd: Command) -> None:
         _ack(vehicle, link, msg, cmd.command, cached[1], None)
         return
     handler = HANDLERS.get(cmd.command)
-    if handler is None:
+    px4 = None if vehicle.px4 is None else vehicle.px4.on_command(cmd)
+    if px4 is not None:  # the PX4 personality reads this command its own way
+        result, text = px4
+    elif handler is None:
         result, text = UNSUPPORTED, None
     else:
         result, text = handler(vehicle, link, cmd)

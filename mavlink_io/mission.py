@@ -49,6 +49,7 @@ from quad_sitl.autopilot.mission import (
     local_position,
 )
 from quad_sitl.autopilot.mode import Mode
+from quad_sitl.mavlink_io import mission_px4
 
 M = mavlink
 ALL = M.MAV_MISSION_TYPE_ALL
@@ -93,10 +94,24 @@ class Upload:
 class MissionProtocol:
     """The handshake's state for one vehicle (at most one upload at a time, as ArduPilot)."""
 
-    def __init__(self, vehicle) -> None:
+    def __init__(self, vehicle, home_on_wire: bool = True) -> None:
         self.vehicle = vehicle
+        # ArduPilot's mission has home at item 0 on the wire; PX4's does not (wire item k
+        # is the mission's item k + 1): ``wire_seq`` and ``mission_seq`` turn one to the other.
+        self.home_on_wire = home_on_wire
         self.upload: Upload | None = None
         self.completed = 0  # uploads accepted, for tests and the status line
+
+    def wire_seq(self, seq: int) -> int:
+        """The mission's item ``seq`` (1 the first) as the wire numbers it."""
+        return seq if self.home_on_wire else seq - 1
+
+    def mission_seq(self, wire: int) -> int:
+        return wire if self.home_on_wire else wire + 1
+
+    def _home_in(self, kind: int) -> int:
+        """1 where the wire's list of ``kind`` starts with home."""
+        return 1 if kind == MISSION and self.home_on_wire else 0
 
     # --- timers ---------------------------------------------------------------------------
 
@@ -128,7 +143,7 @@ class MissionProtocol:
                                     link)  # fmt: skip
             return
         self.upload = None  # the same client starting again ends its own upload
-        capacity = CAPACITY[kind] + (1 if kind == MISSION else 0)  # the mission's count has home
+        capacity = CAPACITY[kind] + self._home_in(kind)  # ArduPilot's mission count has home
         if count > capacity:
             self._ack(link, msg, M.MAV_MISSION_NO_SPACE, kind)
             self.vehicle.statustext(
@@ -155,6 +170,10 @@ class MissionProtocol:
             self._ack(link, msg, M.MAV_MISSION_UNSUPPORTED, kind)
             return
         n = len(self.vehicle.fc.mission.items)
+        if not self.home_on_wire:
+            self._ack(link, msg, M.MAV_MISSION_UNSUPPORTED, kind)
+            self.vehicle.statustext("Partial mission writes are not supported", "warning", link)
+            return
         if end == -1:
             end = start
         if not 1 <= start <= end <= n:
@@ -187,7 +206,16 @@ class MissionProtocol:
             self._ack(link, msg, M.MAV_MISSION_INVALID_SEQUENCE, kind)
             return
         item = item_from_message(msg, as_int)
-        if not (kind == MISSION and msg.seq == 0):  # item 0 is home: replaced, not checked
+        if not self.home_on_wire:  # PX4's reading of the item (mission_px4.py)
+            item = mission_px4.unused_as_zero(item)
+            refused = mission_px4.refusal(item, kind)
+            if refused is not None:
+                self.upload = None
+                self._ack(link, msg, refused[0], kind)
+                self.vehicle.statustext(f"Mission item {msg.seq} refused: {refused[1]}",
+                                        "warning", link)  # fmt: skip
+                return
+        if not (self._home_in(kind) and msg.seq == 0):  # item 0 is home: replaced, not checked
             try:
                 check(item, kind)
             except ItemError as exc:
@@ -209,7 +237,11 @@ class MissionProtocol:
     def _request(self, up: Upload, wall: float) -> None:
         up.asked_wall = wall
         v = self.vehicle
-        reply = v._builder.mission_request_encode(*up.peer, up.next_seq, up.kind)
+        # ArduPilot asks with MISSION_REQUEST (which every client answers), PX4 with
+        # MISSION_REQUEST_INT (MAVSDK talking to PX4 answers no other)
+        encode = (v._builder.mission_request_encode if self.home_on_wire
+                  else v._builder.mission_request_int_encode)  # fmt: skip
+        reply = encode(*up.peer, up.next_seq, up.kind)
         v.send(up.link, reply)
 
     def _finish(self, up: Upload, msg) -> None:
@@ -219,7 +251,7 @@ class MissionProtocol:
             items = list(fc.mission.items)
             items[up.first - 1 : up.last] = up.items
         else:
-            items = up.items[1:] if up.kind == MISSION else up.items
+            items = up.items[self._home_in(up.kind) :]
         refusal = fence_refusal(items) if up.kind == FENCE else None
         if refusal is not None:
             # ArduPilot validates the shapes when the upload completes; the old fence stays.
@@ -276,6 +308,8 @@ class MissionProtocol:
             self._ack(link, msg, M.MAV_MISSION_UNSUPPORTED, kind)
             return
         count = self.vehicle.fc.mission.count(kind)
+        if kind == MISSION and not self.home_on_wire:
+            count -= 1
         reply = self.vehicle._builder.mission_count_encode(
             msg.get_srcSystem(), msg.get_srcComponent(), count, kind
         )
@@ -291,14 +325,16 @@ class MissionProtocol:
         if kind not in LISTS:
             self._ack(link, msg, M.MAV_MISSION_UNSUPPORTED, kind)
             return
-        if not 0 <= seq < fc.mission.count(kind):
+        inner = self.mission_seq(seq) if kind == MISSION else seq
+        if not 0 <= inner < fc.mission.count(kind) or (kind == MISSION and inner < 1
+                                                        and not self.home_on_wire):  # fmt: skip
             self._ack(link, msg, M.MAV_MISSION_INVALID_SEQUENCE, kind)
             return
         if kind == MISSION:
-            item = home_item(fc.mission.origin, fc.home) if seq == 0 else fc.mission.item(seq)
+            item = home_item(fc.mission.origin, fc.home) if inner == 0 else fc.mission.item(inner)
         else:
             item = fc.mission.lists()[kind][seq]
-        current = 1 if kind == MISSION and seq == fc.mission.current else 0
+        current = 1 if kind == MISSION and inner == fc.mission.current else 0
         reply = item_message(self.vehicle._builder, msg, seq, item, current, kind, as_int)
         self.vehicle.send(link, reply)
 
@@ -352,7 +388,7 @@ class MissionProtocol:
 
     def on_set_current(self, link, msg) -> None:
         """MISSION_SET_CURRENT: no ack in MAVLink; MISSION_CURRENT echoes the pointer."""
-        refusal = self.set_current(msg.seq)
+        refusal = self.set_current(self.mission_seq(msg.seq))
         if refusal:
             self.vehicle.statustext(refusal, "warning", link)
             self.vehicle.mission_changed(force=True)

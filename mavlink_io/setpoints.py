@@ -155,7 +155,7 @@ def _checked(vehicle, msg, what: str, p: Pattern) -> bool:
 def _fly(vehicle, what: str, p: Pattern, target) -> None:
     position, velocity, acceleration, psi, rate = target
     fc = vehicle.fc
-    if position is not None:
+    if position is not None and vehicle.px4 is None:  # PX4 flies offboard setpoints past it
         why = fc.fence.refuses(position, fc.home, fc.params)
         if why:
             _refuse(vehicle, f"{what} refused: {why}")

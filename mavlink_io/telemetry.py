@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quad_sitl.autopilot.flight import FlightController, LandedState
 from quad_sitl.mavlink_io import frames, identity
+from quad_sitl.mavlink_io import identity_px4 as px4
 from quad_sitl.mavlink_io.frames import Home
 
 M = mavlink
@@ -114,6 +115,7 @@ class Telemetry:
         self.mav = mav  # used only to build messages; each link packs them itself
         self.unix_start_us = int(time.time() * 1e6)  # SYSTEM_TIME = this + simulated time
         self.load_percent = 0.0  # main-loop load, set by the server from its statistics
+        self.px4 = None  # the vehicle's PX4 personality (mavlink_io/px4.py), if it speaks PX4
         self.builders: dict[int, Callable[[], object]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
@@ -161,6 +163,10 @@ class Telemetry:
     def heartbeat(self, booting: bool = False):
         """HEARTBEAT; ``booting``: system_status BOOT, while the flight code is compiled."""
         v = self.fc.snapshot()
+        if self.px4 is not None:
+            base, custom, status = self.px4.heartbeat_fields(booting, v)
+            return self.mav.heartbeat_encode(px4.VEHICLE_TYPE, px4.AUTOPILOT, base, custom,
+                                             status)  # fmt: skip
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
         base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED
         if v.armed:
@@ -228,6 +234,8 @@ class Telemetry:
         m = self.fc.mission
         state, mode = self.fc.auto.mission_state()
         seq = m.current if m.items else 0
+        if self.px4 is not None and m.items:  # no home at item 0 on PX4's wire
+            seq -= 1
         return self.mav.mission_current_encode(seq, len(m.items), state, mode)
 
     def rc_channels(self):
@@ -369,9 +377,12 @@ class Telemetry:
         """Firmware type DEV at ArduCopter 4.6 (``identity.COMPATIBLE_VERSION``): what picks
         QGroundControl's ArduCopter 4.6 parameter metadata without a firmware-update nag. The
         package's own version travels as the middleware version."""
+        caps, version = identity.CAPABILITIES, identity.flight_sw_version()
+        if self.px4 is not None:
+            caps, version = px4.CAPABILITIES, px4.flight_sw_version()
         return self.mav.autopilot_version_encode(
-            identity.CAPABILITIES,
-            identity.flight_sw_version(),
+            caps,
+            version,
             identity.package_version_number(),
             0,
             0,

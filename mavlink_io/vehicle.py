@@ -24,13 +24,16 @@ from quad_sitl.mavlink_io import commands, identity, packer, setpoints
 from quad_sitl.mavlink_io.frames import Home
 from quad_sitl.mavlink_io.mission import MissionProtocol
 from quad_sitl.mavlink_io.params_proto import ParamServer, ParamStore, decode_id
+from quad_sitl.mavlink_io.px4 import Px4
 from quad_sitl.mavlink_io.rc_input import PilotLink
 from quad_sitl.mavlink_io.signing import Signing
 from quad_sitl.mavlink_io.telemetry import DEFAULT_RATES_HZ, MAX_RATE_HZ, STREAM_GROUPS, Telemetry
 from quad_sitl.mavlink_io.wall_cap import WallCap
 
 M = mavlink
+AUTOPILOTS = ("ardupilot", "px4")  # the identities a vehicle can speak
 SEVERITY = {
+    "emergency": M.MAV_SEVERITY_EMERGENCY,
     "critical": M.MAV_SEVERITY_CRITICAL,
     "error": M.MAV_SEVERITY_ERROR,
     "warning": M.MAV_SEVERITY_WARNING,
@@ -66,9 +69,14 @@ class MavlinkVehicle:
         wall_clock: Callable[[], float] = time.monotonic,
         signing: Signing | None = None,
         mission_files: MissionFiles | None = None,
+        autopilot: str = "ardupilot",
     ) -> None:
+        """``autopilot``: the identity spoken, "ardupilot" (ArduCopter) or "px4"
+        (``mavlink_io/px4.py``)."""
         if not 1 <= system_id <= 255:
             raise ValueError(f"system id must be in 1..255, got {system_id}")
+        if autopilot not in AUTOPILOTS:
+            raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
         self.fc = fc
         self.system_id = system_id
         self.home = home or Home()
@@ -108,9 +116,12 @@ class MavlinkVehicle:
         self.command_cache: dict[tuple[int, int, int], tuple[tuple, int, float]] = {}
         self._last_text: dict[str, float] = {}
         self._text_id = 0
-        self.missions = MissionProtocol(self)
+        self.missions = MissionProtocol(self, home_on_wire=autopilot == "ardupilot")
         self.pilot_link = PilotLink(self)
-        self._shown: tuple = (fc.mode, fc.armed)  # what the last heartbeat said
+        self.px4: Px4 | None = None  # the PX4 personality, if it speaks PX4
+        if autopilot == "px4":
+            self.px4 = self.telemetry.px4 = Px4(self)
+        self._shown: tuple = self._showing()  # what the last heartbeat said
         self._mission_shown: tuple | None = None  # what the last MISSION_CURRENT said
         self._prearm_said: tuple[float, float] | None = None  # (sim, wall) of the last PreArm
 
@@ -207,7 +218,9 @@ class MavlinkVehicle:
                 chunks.append(b"")
         for seq, chunk in enumerate(chunks):
             msg = self._builder.statustext_encode(SEVERITY[severity], chunk, text_id, seq)
-            if link is None:
+            if link is None and self.px4 is not None:
+                self.px4.deliver(msg)  # PX4: to the links with a ground station only
+            elif link is None:
                 self.broadcast(msg)
             else:
                 self.send(link, msg)
@@ -273,6 +286,8 @@ class MavlinkVehicle:
             wall = self.wall_clock()
             self.missions.tick(wall, fc.t)
             self.pilot_link.tick()
+            if self.px4 is not None:
+                self.px4.update()
             if self.signing is not None:
                 self.signing.tick(self.links)
             self.state_changed()
@@ -280,8 +295,12 @@ class MavlinkVehicle:
         if fc.events:
             while fc.events:
                 e = fc.events.popleft()
-                # each is one event of the flight controller's, said once: never thinned
-                self.statustext(e.text, e.severity, repeat=True)
+                said = (e.text, e.severity) if self.px4 is None else self.px4.say(e)
+                if said is not None:
+                    # each is one event of the flight controller's, said once: never thinned
+                    self.statustext(*said, repeat=True)
+            if self.px4 is not None:
+                self.px4.update()
             self.state_changed()
         if fc.t + DUE_SLACK_S >= self._next_due:
             self._stream()
@@ -291,27 +310,38 @@ class MavlinkVehicle:
         reached (MISSION_ITEM_REACHED), a new current item (MISSION_CURRENT). Waiting for
         the 1 Hz streams would make a client that confirms a mode change slow by a second."""
         fc = self.fc
-        shown = (fc.mode, fc.armed)
+        shown = self._showing()
         if shown != self._shown:
             self._shown = shown
             self.broadcast(self.telemetry.heartbeat())
         reached = fc.auto.reached
         while reached:
-            self.broadcast(self._builder.mission_item_reached_encode(reached.popleft()))
+            seq = self.missions.wire_seq(reached.popleft())
+            self.broadcast(self._builder.mission_item_reached_encode(seq))
         self.mission_changed()
+
+    def _showing(self) -> tuple:
+        """What a heartbeat says that clients wait on: the mode and the arming state."""
+        mode = self.fc.mode if self.px4 is None else self.px4.sync()
+        return (mode, self.fc.armed)
 
     def _prearm_report(self, wall: float) -> None:
         """Disarmed with a failing check: its reason every PREARM_REPORT_S, as ArduPilot
         repeats its "PreArm:" texts (both clocks, so a fast simulation does not flood)."""
         fc = self.fc
         last = self._prearm_said
+        if self.px4 is not None:
+            return  # PX4 says a failing check when an arming is refused, not on a timer
         if fc.armed or (last is not None and (fc.t - last[0] < PREARM_REPORT_S
                                               or wall - last[1] < PREARM_REPORT_S)):  # fmt: skip
             return
         checks = fc.arm_checks()
         if checks:
             self._prearm_said = (fc.t, wall)
-            self.statustext(checks[0], "critical")
+            text = checks[0]
+            if self.px4 is not None:  # PX4's wording of a failing pre-flight check
+                text = "Preflight Fail: " + text.removeprefix("PreArm: ")
+            self.statustext(text, "critical")
 
     def mission_changed(self, force: bool = False) -> None:
         """MISSION_CURRENT to every link when the current item, the count or the state moved."""
@@ -370,7 +400,9 @@ class MavlinkVehicle:
         self._last_text.clear()
         self.missions.upload = None
         self.pilot_link.rebooted()
-        self._shown = (self.fc.mode, self.fc.armed)
+        if self.px4 is not None:
+            self.px4.rebooted()
+        self._shown = self._showing()
 
     def loop_report(self, summary: dict[str, float]) -> None:
         """The loop statistics of the last wall second, as NAMED_VALUE_FLOAT to every link."""
@@ -409,7 +441,8 @@ class MavlinkVehicle:
             if why is not None:
                 self.statustext(f"{mtype} rejected: {why} (signing is on)", "warning", link)
                 return
-        handler = self._HANDLERS.get(mtype)
+        handler = None if self.px4 is None else self.px4.HANDLERS.get(mtype)
+        handler = handler or self._HANDLERS.get(mtype)
         if handler is None:
             return
         try:
@@ -431,6 +464,8 @@ class MavlinkVehicle:
     def _on_heartbeat(self, link, msg) -> None:
         if msg.type == M.MAV_TYPE_GCS:
             self.gcs_beat()
+            if self.px4 is not None:
+                self.px4.gcs_heartbeat(link)
 
     def gcs_beat(self) -> None:
         """The ground station is there (its heartbeat, or pilot input from it)."""

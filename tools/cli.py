@@ -16,9 +16,10 @@ import sys
 from pathlib import Path
 
 from quad_sitl.autopilot.params import (
-    PARAMS,
+    SPECS,
     ParameterSet,
     format_param_file,
+    listed,
     parse_assignments,
     read_param_file,
 )
@@ -308,16 +309,17 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_params(args: argparse.Namespace) -> int:
+    names = listed(args.autopilot)
     if args.defaults:
         sys.stdout.write(
             format_param_file(
-                {p.name: p.default for p in PARAMS},
+                {name: SPECS[name].default for name in names},
                 header="quad-sitl default parameters (MAVProxy format: NAME VALUE)",
             )
         )
         return 0
     params = _load_params(args)
-    sys.stdout.write(format_param_file(params.as_dict()))
+    sys.stdout.write(format_param_file({name: params[name] for name in names}))
     return 0
 
 
@@ -492,6 +494,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("params", help="print parameters as a MAVProxy parameter file")
     p.add_argument("--defaults", action="store_true", help="print the defaults")
+    p.add_argument("--autopilot", choices=["ardupilot", "px4"], default="ardupilot",
+                   help="the list of that identity: ArduCopter's names, or PX4's")  # fmt: skip
     _add_common(p, airframe=False)  # parameters do not depend on the airframe
     p.set_defaults(func=cmd_params, disturbance=None)
     return parser

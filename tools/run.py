@@ -15,17 +15,18 @@ from pathlib import Path
 
 from quad_sitl.autopilot.flight import FlightController
 from quad_sitl.autopilot.mission import MissionFiles, parse_wpl
-from quad_sitl.autopilot.params import ParameterSet, parse_assignments, read_param_file
+from quad_sitl.autopilot.params import ParameterSet, listed, parse_assignments, read_param_file
 from quad_sitl.mavlink_io import frames
 from quad_sitl.mavlink_io.links import Endpoint, UdpLink, parse_endpoint
 from quad_sitl.mavlink_io.params_proto import ParamStore
 from quad_sitl.mavlink_io.server import Server
 from quad_sitl.mavlink_io.signing import Signing, read_key_file
 from quad_sitl.mavlink_io.tlog import TlogWriter
-from quad_sitl.mavlink_io.vehicle import STATUSTEXT_MAX, MavlinkVehicle
+from quad_sitl.mavlink_io.vehicle import AUTOPILOTS, STATUSTEXT_MAX, MavlinkVehicle
 from quad_sitl.sitl.compiled import BACKEND_HELP, SIM_BACKENDS, default_backend
 from quad_sitl.sitl.errors import InputError
 
+IDENTITY = {"ardupilot": "ArduCopter", "px4": "PX4"}
 GCS_PORT = 14550
 SDK_PORT = 14540
 
@@ -44,6 +45,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="vehicle N of several: system id 1+N, SDK link 14540+N (as PX4)",
     )
     p.add_argument("--sysid", type=int, metavar="ID", help="system id (default 1+instance)")
+    p.add_argument(
+        "--autopilot",
+        choices=AUTOPILOTS,
+        default="ardupilot",
+        help="the identity the vehicle speaks: ArduCopter's (default) or PX4's, with PX4's "
+        "modes, parameters and missions (docs/px4.md)",
+    )
     p.add_argument(
         "--count",
         type=int,
@@ -229,6 +237,19 @@ def build_fleet(args: argparse.Namespace):
     return Fleet(members, parse_speedup(args.speedup)), shown
 
 
+def _names_only(values: dict, persona: str) -> None:
+    """Only the names the identity lists: under --autopilot px4 the flight code's
+    ArduCopter-named parameters are PX4's to set (``params_px4.derive``), so one given
+    directly would be overwritten; and ArduCopter's identity does not read PX4's."""
+    shown = set(listed(persona))
+    foreign = sorted(name for name in values if name not in shown)
+    if foreign:
+        other = "ArduCopter's" if persona == "px4" else "PX4's"
+        raise InputError(f"{', '.join(foreign)}: {other} name(s), not the {IDENTITY[persona]} "
+                         f"identity's (quad-sitl params --defaults --autopilot {persona} lists "
+                         "them)")  # fmt: skip
+
+
 def _each(items: list[str], n: int) -> dict[int, dict[str, float | int]]:
     """``--each I:NAME=VALUE`` as {vehicle index: {name: value}}."""
     out: dict[int, dict[str, float | int]] = {}
@@ -267,22 +288,31 @@ def _vehicle(args, sysid: int, home, endpoints: list[Endpoint], state_dir: Path,
     recorder, store, warnings)."""
     from quad_sitl.sitl.airframe import Airframe, load_airframe
 
-    store = ParamStore(state_dir / f"quad-sitl-sys{sysid}.parm")
+    persona = getattr(args, "autopilot", "ardupilot")
+    # Each identity keeps its own file: PX4's parameters drive ArduCopter-named ones.
+    prefix = "quad-sitl-px4" if persona == "px4" else "quad-sitl"
+    store = ParamStore(state_dir / f"{prefix}-sys{sysid}.parm")
     saved, warning = store.load()
     warnings = [warning] if warning else []
     params = ParameterSet(saved)
+    given = dict(values)
     if args.params:
         notes: list[str] = []
-        params.update(read_param_file(args.params, notes))
+        from_file = read_param_file(args.params, notes)
+        params.update(from_file)
+        given = {**from_file, **given}
         warnings += notes
     params.update(values)
+    _names_only(given, persona)
     airframe = load_airframe(args.airframe) if args.airframe else Airframe()
     # The default backend falls back to the readable path where numba is installed but does not
     # import (a numpy it was not built for): a user who asked for nothing gets a vehicle.
     fc = FlightController(params, airframe, backend=args.backend or default_backend(),
                           fallback=args.backend is None)  # fmt: skip
-    if params.changed() != saved:
-        store.save(params.changed())
+    listed_names = set(listed(persona))
+    changed = {k: v for k, v in params.changed().items() if k in listed_names}
+    if changed != saved:
+        store.save(changed)
     signing = None
     if args.signing_key:
         signing = Signing(
@@ -300,7 +330,7 @@ def _vehicle(args, sysid: int, home, endpoints: list[Endpoint], state_dir: Path,
                          f"{exc}") from None  # fmt: skip
     files = MissionFiles(state_dir, sysid)
     vehicle = MavlinkVehicle(fc, sysid, home, store, recorder, signing=signing,
-                             mission_files=files)  # fmt: skip
+                             mission_files=files, autopilot=persona)  # fmt: skip
     return vehicle, links, recorder, store, warnings + vehicle.load_warnings
 
 
@@ -308,8 +338,9 @@ def _run_fleet(args: argparse.Namespace) -> int:
     fleet, shown = build_fleet(args)
     first, last = shown[0][0].system_id, shown[-1][0].system_id
     print(
-        f"quad-sitl: {len(shown)} vehicles, sysid {first}..{last} (ArduCopter identity, "
-        f"MAVLink 2), all sending to udp:127.0.0.1:{args.gcs_port}; vehicle i also to "
+        f"quad-sitl: {len(shown)} vehicles, sysid {first}..{last} "
+        f"({IDENTITY[args.autopilot]} identity, MAVLink 2), all sending to "
+        f"udp:127.0.0.1:{args.gcs_port}; vehicle i also to "
         f"udp:127.0.0.1:{args.sdk_port}+i (udp:127.0.0.1:{args.sdk_port}.."
         f"{args.sdk_port + len(shown) - 1})",
         flush=True,
@@ -382,9 +413,15 @@ def parse_speedup(text: str) -> float:
 
 
 def connect_help(
-    outs: list[Endpoint], listens: list[Endpoint], sysid: int, signed: bool = False
+    outs: list[Endpoint],
+    listens: list[Endpoint],
+    sysid: int,
+    signed: bool = False,
+    autopilot: str = "ardupilot",
 ) -> str:
-    lines = [f"quad-sitl: vehicle sysid {sysid} (ArduCopter identity, MAVLink 2) is running."]
+    lines = [
+        f"quad-sitl: vehicle sysid {sysid} ({IDENTITY[autopilot]} identity, MAVLink 2) is running."
+    ]
     if signed:
         lines.append(
             "  signing is on: commands, setpoints and PARAM_SET must be signed "
@@ -440,7 +477,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.count is not None:
         return _run_fleet(args)
     server, vehicle, outs, listens, warning, recorder, _ = build(args)
-    print(connect_help(outs, listens, vehicle.system_id, vehicle.signing is not None), flush=True)
+    print(
+        connect_help(outs, listens, vehicle.system_id, vehicle.signing is not None, args.autopilot),
+        flush=True,
+    )
     if warning:
         print(f"quad-sitl: warning: {warning}", file=sys.stderr, flush=True)
 

@@ -1,0 +1,97 @@
+"""PX4's identity: MAV_AUTOPILOT_PX4, its custom-mode encoding and the modes this vehicle has.
+
+PX4 packs its mode into HEARTBEAT's custom_mode as main mode (byte 2) and sub-mode (byte 3):
+AUTO (4) has READY, TAKEOFF, LOITER (Hold), MISSION, RTL and LAND. MAVSDK, QGroundControl
+and pymavlink read these when the heartbeat says MAV_AUTOPILOT_PX4.
+"""
+
+from __future__ import annotations
+
+import enum
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from quad_sitl.autopilot.mode import Mode
+
+M = mavlink
+AUTOPILOT = M.MAV_AUTOPILOT_PX4
+VEHICLE_TYPE = M.MAV_TYPE_QUADROTOR
+# PX4 v1.16 SITL advertises 59647; less FTP (none here) and FLIGHT_TERMINATION (no such action).
+CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)
+COMPATIBLE_VERSION = (1, 16, 0)  # the PX4 whose behaviour is followed, type DEV (not a claim)
+
+CUSTOM = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+PILOT_FLAGS = CUSTOM | M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+AUTO_FLAGS = (CUSTOM | M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+              | M.MAV_MODE_FLAG_STABILIZE_ENABLED)  # fmt: skip
+OFFBOARD_FLAGS = CUSTOM | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+
+
+class Px4Mode(enum.Enum):
+    """PX4's modes this vehicle has: (main mode, sub-mode, the mode of ``autopilot/`` that
+    flies it, the name PX4 says it by)."""
+
+    MANUAL = (1, 0, Mode.STABILIZE, "Manual")
+    ALTCTL = (2, 0, Mode.ALT_HOLD, "Altitude")
+    POSCTL = (3, 0, Mode.LOITER, "Position")
+    READY = (4, 1, Mode.GUIDED, "Hold")
+    TAKEOFF = (4, 2, Mode.GUIDED, "Takeoff")
+    HOLD = (4, 3, Mode.GUIDED, "Hold")  # AUTO.LOITER
+    MISSION = (4, 4, Mode.AUTO, "Mission")
+    RTL = (4, 5, Mode.RTL, "Return")
+    LAND = (4, 6, Mode.LAND, "Land")
+    OFFBOARD = (6, 0, Mode.GUIDED, "Offboard")
+    STABILIZED = (7, 0, Mode.STABILIZE, "Stabilized")
+
+    def __init__(self, main: int, sub: int, flies: Mode, title: str) -> None:
+        self.main, self.sub, self.flies, self.title = main, sub, flies, title
+
+    @property
+    def custom_mode(self) -> int:
+        return (self.main << 16) | (self.sub << 24)
+
+    @property
+    def pilot(self) -> bool:
+        return self.main in (1, 2, 3, 7)
+
+    def base_mode(self, armed: bool) -> int:
+        flags = PILOT_FLAGS if self.pilot else OFFBOARD_FLAGS if self.main == 6 else AUTO_FLAGS
+        return flags | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+
+
+BY_CUSTOM = {m.custom_mode: m for m in Px4Mode}
+OTHER_MAIN = {5: "Acro", 8: "Rattitude"}
+OTHER_AUTO = {7: "Return to ground station", 8: "Follow target", 9: "Precision land",
+              10: "VTOL takeoff"}  # fmt: skip
+# What a mode of the flight controller shows as when it was not asked for by PX4's name (a
+# failsafe's RTL or LAND, the fence's BRAKE).
+SHOWN_AS = {Mode.STABILIZE: Px4Mode.STABILIZED, Mode.ALT_HOLD: Px4Mode.ALTCTL,
+            Mode.LOITER: Px4Mode.POSCTL, Mode.POSHOLD: Px4Mode.POSCTL,
+            Mode.GUIDED: Px4Mode.HOLD, Mode.BRAKE: Px4Mode.HOLD, Mode.AUTO: Px4Mode.MISSION,
+            Mode.RTL: Px4Mode.RTL, Mode.LAND: Px4Mode.LAND}  # fmt: skip
+
+
+def mode_title(custom_mode: int) -> str:
+    """PX4's name for ``custom_mode``, for refusals."""
+    known = BY_CUSTOM.get(custom_mode)
+    if known is not None:
+        return known.title
+    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+    if main == 4:
+        return OTHER_AUTO.get(sub, f"auto sub-mode {sub}")
+    return OTHER_MAIN.get(main, f"mode {main}")
+
+
+def flight_sw_version() -> int:
+    major, minor, patch = COMPATIBLE_VERSION
+    return (major << 24) | (minor << 16) | (patch << 8)  # FIRMWARE_VERSION_TYPE_DEV 0

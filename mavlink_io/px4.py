@@ -1,0 +1,696 @@
+"""The PX4 personality (``quad-sitl run --autopilot px4``): the same vehicle as PX4 v1.16
+speaks it.
+
+The flight controller is shared: PX4's modes fly on the modes of ``autopilot/`` (``MODES``
+says which), and what PX4 does differently is here, on the wire and around the modes:
+
+- **Identity**: HEARTBEAT with MAV_AUTOPILOT_PX4, PX4's custom mode (main mode in byte 2,
+  sub-mode in byte 3), its base-mode flags and its system status (UNINIT until the pre-arm
+  checks pass, STANDBY, ACTIVE armed, CRITICAL armed in a failsafe); AUTOPILOT_VERSION with
+  PX4's capabilities less what this vehicle does not do (FTP, flight termination).
+- **Modes**: the vehicle boots in Hold; NAV_TAKEOFF is AUTO.TAKEOFF to MIS_TAKEOFF_ALT (param7
+  is AMSL; NaN the default), then Hold; a landing disarms and goes to Hold; Mission on the
+  ground takes off first (PX4 inserts the takeoff); the pilot's modes need pilot input.
+- **Offboard**: the setpoints drive GUIDED only in OFFBOARD, and OFFBOARD is refused while
+  armed unless they have been streaming within COM_OF_LOSS_T; losing them for COM_OF_LOSS_T
+  runs COM_OBL_RC_ACT.
+- **Texts**: the flight controller's events in PX4's words (``Px4.say``).
+- **Parameters**: PX4's names (``autopilot/params_px4.py``) and the project's own, INT32 and
+  REAL32 only, integers encoded bytewise (PX4's PARAM_ENCODE_BYTEWISE), and the list opened
+  by ``_HASH_CHECK``, PX4's hash of every value, which lets a ground station keep a cache.
+- **Missions** have no home at item 0: wire item k is the mission's item k + 1.
+
+``docs/px4.md`` has the tour, and ``docs/compatibility.md`` the differences from PX4's own
+SITL, flown side by side.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import struct
+import zlib
+from collections import deque
+from typing import ClassVar
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from quad_sitl.autopilot.mode import Mode
+from quad_sitl.autopilot.params import SPECS, ParameterError, coerce, listed
+from quad_sitl.autopilot.params_px4 import derive
+from quad_sitl.mavlink_io import commands, setpoints
+from quad_sitl.mavlink_io.identity_px4 import BY_CUSTOM, CUSTOM, SHOWN_AS, Px4Mode, mode_title
+from quad_sitl.mavlink_io.params_proto import decode_id
+
+M = mavlink
+HASH_NAME = "_HASH_CHECK"
+HASH_INDEX = 65535  # PARAM_VALUE's param_index -1, as PX4 sends it
+ACCEPTED, TEMP_REJECTED, DENIED = commands.ACCEPTED, commands.TEMP_REJECTED, commands.DENIED
+FAILED = commands.FAILED
+GCS_SEEN_S = 2.5  # s: a link has a ground station while its heartbeats are this recent
+TEXT_KEEP_S = 5.0  # s: a text held for a link without one goes out if it comes back by then
+TEXTS_HELD = 50  # per link
+SIGNED = (M.MAV_PARAM_TYPE_INT8, M.MAV_PARAM_TYPE_INT16, M.MAV_PARAM_TYPE_INT32)
+UNSIGNED = (M.MAV_PARAM_TYPE_UINT8, M.MAV_PARAM_TYPE_UINT16, M.MAV_PARAM_TYPE_UINT32)
+
+# The flight controller's texts PX4 does not say (its mode changes are silent, and AUTO's
+# item-by-item texts are ArduPilot's).
+SILENT = ("Mode ", "Takeoff to ", "Manual recovery started", "Mission: ", "Reached command #",
+          "Fence breach cleared")  # fmt: skip
+MISSION_RTL = re.compile(r"Mission: \d+ RTL$")
+# GF_ACTION: 1 a warning (nothing more), 2 Hold, 3 Return, 5 Land.
+FENCE_ACTIONS = {2: Px4Mode.HOLD, 3: Px4Mode.RTL, 5: Px4Mode.LAND}
+# COM_OBL_RC_ACT: 0-2 the pilot's modes, shown while the vehicle lands without pilot input
+# (as PX4 SITL flies them); 3 Return, 4 Land, 5 Hold, 6 Terminate (Land: none here), 7 Disarm.
+OFFBOARD_LOSS_SHOWN = {0: Px4Mode.POSCTL, 1: Px4Mode.ALTCTL, 2: Px4Mode.MANUAL}
+OFFBOARD_LOSS = {3: Px4Mode.RTL, 4: Px4Mode.LAND, 5: Px4Mode.HOLD, 6: Px4Mode.LAND}
+TAKEOFF_MIN_M = 0.5  # m: a NAV_TAKEOFF lower than this above the vehicle is "already higher"
+
+
+def wire_value(name: str, value: float | int) -> tuple[float, int]:
+    """(param_value, param_type): an INT32 is its bytes in the float (PX4's bytewise
+    encoding), a float a REAL32."""
+    if SPECS[name].kind is int:
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0], M.MAV_PARAM_TYPE_INT32
+    return float(value), M.MAV_PARAM_TYPE_REAL32
+
+
+def from_wire(name: str, value: float, param_type: int) -> float:
+    """A PARAM_SET's value as a number: an INT32 (or any integer type) sent bytewise is read
+    from the float's bytes; a REAL32 is itself."""
+    if param_type in SIGNED or param_type in UNSIGNED:
+        raw = struct.pack("<f", value)
+        return float(struct.unpack("<i" if param_type in SIGNED else "<I", raw)[0])
+    return float(value)
+
+
+class Px4:
+    """The personality of one ``MavlinkVehicle``: its PX4 mode, the offboard signal and the
+    texts. The vehicle calls ``update`` every GCS check (0.1 s) and after the flight
+    controller's events."""
+
+    def __init__(self, vehicle) -> None:
+        self.v = vehicle
+        self.names = listed("px4")
+        self.index = {n: i for i, n in enumerate(self.names)}
+        self.mode = Px4Mode.HOLD
+        self._flies = Mode.GUIDED  # the flight controller's mode when ``mode`` was set
+        self._signal: tuple[float, float] | None = None  # (sim, wall) of the last setpoint
+        self._flying = False
+        self._rtl_phase = ""
+        self._pending_mission = False  # Mission on the ground: taking off to its first item
+        self._armed = False
+        self._gcs_lost = False  # COM_DL_LOSS_T without a ground station's heartbeat
+        self._links: dict[int, tuple[float, float]] = {}  # link -> (sim, wall) of a GCS beat
+        self._held: dict[int, deque] = {}  # link -> texts said while it had no GCS
+        self.failsafe = False  # a failsafe of PX4's own (offboard loss) is flying its action
+        self._intent = Px4Mode.HOLD  # the mode asked for before that failsafe
+        self._delayed: tuple[Px4Mode, float] | None = None  # (action, sim s) after a Hold
+        self._after_landing = Px4Mode.HOLD  # the mode a landing's disarm ends in
+        self._offboard_lost = False  # the offboard-loss failsafe ran for this silence
+        self.apply_params()
+        self.boot()
+
+    # --- state --------------------------------------------------------------------------
+
+    def boot(self) -> None:
+        """At start and after a reboot: Hold, on the ground."""
+        fc = self.v.fc
+        fc.set_mode(Mode.GUIDED)
+        fc.events.clear()
+        self._set(Px4Mode.HOLD)
+        self._flying = False
+
+    def apply_params(self) -> None:
+        """The flight code's parameters from PX4's (``params_px4.derive``)."""
+        fc = self.v.fc
+        fc.params.update(derive(fc.params, 1000.0 * fc.sim.battery.spec.capacity_ah))
+
+    def _set(self, mode: Px4Mode) -> None:
+        self.mode = mode
+        self._flies = self.v.fc.mode
+
+    def sync(self) -> Px4Mode:
+        """The PX4 mode now: the one asked for, unless the flight controller has since
+        switched by itself (a failsafe, a landing), which shows as its PX4 equivalent."""
+        fc = self.v.fc
+        if fc.mode is not self._flies:
+            self._set(SHOWN_AS[fc.mode])
+        return self.mode
+
+    def heartbeat_fields(self, booting: bool, snapshot) -> tuple[int, int, int]:
+        """(base_mode, custom_mode, system_status) as PX4's HEARTBEAT stream makes them."""
+        mode = self.sync()
+        if booting:
+            status = M.MAV_STATE_BOOT
+        elif snapshot.armed:
+            critical = snapshot.failsafe or self.failsafe
+            status = M.MAV_STATE_CRITICAL if critical else M.MAV_STATE_ACTIVE
+        else:
+            ready = snapshot.prearm_ok and not (mode is Px4Mode.OFFBOARD
+                                                and not self.offboard_signal())  # fmt: skip
+            status = M.MAV_STATE_STANDBY if ready else M.MAV_STATE_UNINIT
+        return mode.base_mode(snapshot.armed), mode.custom_mode, status
+
+    def update(self) -> None:
+        """What PX4 does between messages: the takeoff ending in Hold, Mission's inserted
+        takeoff, the land detector's texts, Return's stage texts, the offboard loss."""
+        v = self.v
+        fc = v.fc
+        mode = self.sync()
+        self._check_link()
+        self._land_detector()
+        self._delayed_action()
+        mode = self.sync()
+        flying = fc.flying
+        if mode is Px4Mode.TAKEOFF and flying and fc.landed_state.value != "takeoff":
+            self._set(Px4Mode.HOLD)
+        if self._pending_mission:
+            if mode is not Px4Mode.MISSION or fc.mode is not Mode.GUIDED or not fc.armed:
+                self._pending_mission = False
+            elif flying and fc.landed_state.value != "takeoff":
+                self._pending_mission = False
+                fc.mission.restart()
+                if not self._enter(Px4Mode.MISSION):
+                    self._set(Px4Mode.HOLD)
+        if not fc.armed and self.failsafe:
+            self.failsafe = False  # disarmed: the failsafe is over, the mode asked for is back
+            self._enter(self._intent)
+            return
+        disarmed_now, self._armed = self._armed and not fc.armed, fc.armed
+        if disarmed_now and mode in (Px4Mode.LAND, Px4Mode.RTL):
+            # PX4 goes to Hold after a landing disarms; after a mission's RTL, to Mission
+            self._enter(self._after_landing)
+            self._after_landing = Px4Mode.HOLD
+            return
+        if mode is Px4Mode.RTL:
+            phase = fc.current.phase
+            if phase == "land" and self._rtl_phase != "land":
+                v.statustext("RTL: land at destination", "info")
+            self._rtl_phase = phase
+        else:
+            self._rtl_phase = ""
+        wants_offboard = mode is Px4Mode.OFFBOARD or (self.failsafe and
+                                                      self._intent is Px4Mode.OFFBOARD)  # fmt: skip
+        if wants_offboard and fc.armed and not self._offboard_lost and not self.offboard_signal():
+            self._offboard_loss()
+
+    def _offboard_loss(self) -> None:
+        """COM_OBL_RC_ACT, as PX4 runs it without pilot input: Position, Altitude and Manual
+        show as those modes, CRITICAL, while the vehicle descends and lands (PX4 SITL does
+        so); Return, Land and Hold fly those; Disarm disarms."""
+        v, fc = self.v, self.v.fc
+        v.statustext("Failsafe activated", "critical")
+        if not self.failsafe:
+            self._intent = self.sync()
+        self.failsafe, self._offboard_lost, self._delayed = True, True, None
+        action = fc.params["COM_OBL_RC_ACT"]
+        if action == 7:
+            fc.disarm_by("Offboard loss")
+        elif action in OFFBOARD_LOSS_SHOWN:
+            ok, _ = fc.set_mode(Mode.LAND, "Offboard loss")
+            if ok:
+                self.mode, self._flies = OFFBOARD_LOSS_SHOWN[action], Mode.LAND
+                v.state_changed()
+        else:
+            self._act(OFFBOARD_LOSS[action])
+
+    # --- the ground station -----------------------------------------------------------
+
+    def gcs_heartbeat(self, link) -> None:
+        """A ground station's heartbeat on ``link``: the texts held for it while it had none,
+        if under TEXT_KEEP_S old, go out first (as PX4's STATUSTEXT stream delivers its
+        log queue to a ground station that comes back)."""
+        i = self.v.link_index(link)
+        was = self._connected(i)
+        fc, wall = self.v.fc, self.v.wall_clock()
+        self._links[i] = (fc.t, wall)
+        held = self._held.pop(i, None)
+        if not was and held:
+            for sim, w, msg in held:
+                if fc.t - sim <= TEXT_KEEP_S or wall - w <= TEXT_KEEP_S:
+                    self.v.send(link, msg)
+
+    def _connected(self, i: int) -> bool:
+        """A ground station heartbeat on link ``i`` within GCS_SEEN_S, on either clock."""
+        last = self._links.get(i)
+        if last is None:
+            return False
+        return (self.v.fc.t - last[0] <= GCS_SEEN_S
+                or self.v.wall_clock() - last[1] <= GCS_SEEN_S)  # fmt: skip
+
+    def deliver(self, msg) -> None:
+        """A STATUSTEXT for every link: sent where a ground station is, held elsewhere."""
+        v = self.v
+        for i, link in enumerate(v.links):
+            if self._connected(i):
+                v.send(link, msg)
+            else:
+                self._held.setdefault(i, deque(maxlen=TEXTS_HELD)).append(
+                    (v.fc.t, v.wall_clock(), msg)
+                )
+
+    def _check_link(self) -> None:
+        """PX4's data-link texts: lost after COM_DL_LOSS_T without a ground station's
+        heartbeat (both clocks, as the GCS failsafe counts it), and regained."""
+        v = self.v
+        last = v._gcs_last
+        if last is None:
+            return
+        timeout = v.fc.params["COM_DL_LOSS_T"]
+        lost = v.fc.t - last[0] > timeout and v.wall_clock() - last[1] > timeout
+        if lost != self._gcs_lost:
+            self._gcs_lost = lost
+            v.statustext("Connection to ground station lost" if lost else
+                         "GCS connection regained", "info")  # fmt: skip
+
+    def _land_detector(self) -> None:
+        """PX4's texts of the land detector's changes."""
+        flying = self.v.fc.flying
+        if flying != self._flying:
+            self._flying = flying
+            self.v.statustext("Takeoff detected" if flying else "Landing detected", "info")
+
+    def offboard_signal(self) -> bool:
+        """Setpoints within COM_OF_LOSS_T, on both clocks (at --speedup 10 a client
+        streaming at 10 Hz of the wall is not late by the simulation's)."""
+        if self._signal is None:
+            return False
+        timeout = self.v.fc.params["COM_OF_LOSS_T"]
+        sim, wall = self._signal
+        return self.v.fc.t - sim <= timeout or self.v.wall_clock() - wall <= timeout
+
+    def rebooted(self) -> None:
+        self._signal = None
+        self._pending_mission = False
+        self.boot()
+
+    # --- texts --------------------------------------------------------------------------
+
+    def say(self, event) -> tuple[str, str] | None:
+        """The flight controller's event as PX4 says it (text, severity), or None where PX4
+        says nothing (its mode changes are silent)."""
+        text, fc = event.text, self.v.fc
+        if MISSION_RTL.match(text):  # PX4 flies a mission's RTL item in Return, its end
+            fc.mission.complete = True
+            self.rtl()
+            self._after_landing = Px4Mode.MISSION  # and shows Mission again once landed
+            return None
+        if text.startswith(SILENT) or text.endswith(" Cleared"):
+            return None
+        if text == "Mission complete":
+            return ("Mission finished, " + ("loitering" if fc.flying else "landed"), "info")
+        if text == "Arming motors":
+            return "Armed by external command", "info"
+        if text == "Disarming motors":
+            self._land_detector()  # PX4 detects the landing, then disarms
+            why = fc.last_disarm
+            reason = {"landed": "landing", "DISARM_DELAY": "auto preflight disarming",
+                      "command": "external command"}.get(why, "failsafe")  # fmt: skip
+            return f"Disarmed by {reason}", "info"
+        if "Failsafe" in text or text.startswith("Trying ") or "Unavailable" in text:
+            return ("Failsafe activated", "critical") if "Disarming" not in text else None
+        if text.startswith("Battery 1 is low"):
+            return "Critical battery", "emergency"
+        if text.startswith("Battery 1 is critical"):
+            return "Emergency battery level", "emergency"
+        if text.endswith("breached"):
+            if text.startswith("Max Alt"):
+                said = "Geofence: exceeding maximum altitude above Home"
+            elif text.startswith("Circle"):
+                said = "Geofence: exceeding maximum distance to Home"
+            else:
+                said = "Geofence: approaching or outside geofence"
+            self.v.statustext(said, "critical")
+            self._fence_breached()
+            return None
+        return text, event.severity
+
+    # --- PX4's own failsafes -----------------------------------------------------------
+
+    def _fence_breached(self) -> None:
+        """GF_ACTION on a new breach, as PX4's failsafe framework runs it: a warning says
+        nothing more; Hold holds at once; Return and Land first hold for COM_FAIL_ACT_T, in
+        which a mode asked for takes over, then fly."""
+        fc = self.v.fc
+        action = FENCE_ACTIONS.get(fc.params["GF_ACTION"])
+        if action is None or not fc.armed or not fc.flying:
+            return
+        if not self.failsafe:
+            self._intent = self.sync()
+        self.failsafe = True
+        delay = fc.params["COM_FAIL_ACT_T"]
+        if action is Px4Mode.HOLD or delay <= 0.1:
+            self.v.statustext("Failsafe activated", "critical")
+            self._act(action)
+            return
+        self.v.statustext(f"Failsafe activated: entering Hold for {round(delay)} seconds",
+                          "critical")  # fmt: skip
+        self._enter(Px4Mode.HOLD)
+        self._delayed = (action, fc.t + delay)
+
+    def _act(self, mode: Px4Mode) -> None:
+        if mode is Px4Mode.RTL:
+            self.rtl(said=False)
+        elif mode is Px4Mode.LAND:
+            self._enter(Px4Mode.LAND)
+        else:
+            self._enter(mode)
+
+    def _delayed_action(self) -> None:
+        """The action of a failsafe held in Hold for COM_FAIL_ACT_T, when its time comes."""
+        if self._delayed is None:
+            return
+        action, when = self._delayed
+        if not self.failsafe or not self.v.fc.armed:
+            self._delayed = None
+        elif self.v.fc.t >= when:
+            self._delayed = None
+            self.v.statustext("Failsafe activated", "critical")
+            self._act(action)
+
+    # --- modes --------------------------------------------------------------------------
+
+    def _enter(self, mode: Px4Mode) -> bool:
+        """Fly ``mode``; False if its flight-controller mode refused."""
+        fc = self.v.fc
+        if fc.mode is mode.flies:
+            if mode in (Px4Mode.HOLD, Px4Mode.READY, Px4Mode.OFFBOARD) and fc.mode is Mode.GUIDED:
+                fc.current.hold_or_idle()
+            ok = True
+        else:
+            ok, _ = fc.set_mode(mode.flies)
+            if ok and mode in (Px4Mode.HOLD, Px4Mode.READY):
+                fc.current.hold_or_idle()
+        if ok:
+            self._set(mode)
+            self.v.state_changed()
+        return ok
+
+    def set_mode(self, base_mode: int, custom_mode: int) -> tuple[int, str | None]:
+        """SET_MODE and DO_SET_MODE as PX4 reads them: the custom mode's main and sub-mode."""
+        if not base_mode & CUSTOM:
+            return DENIED, "Only custom (PX4) modes are supported"
+        mode = BY_CUSTOM.get(custom_mode)
+        if mode is None:
+            return DENIED, f"Switching to {mode_title(custom_mode)} is not supported here"
+        return self.request(mode)
+
+    def request(self, mode: Px4Mode) -> tuple[int, str | None]:
+        """A mode asked for by a ground station: PX4's requirements, then the switch."""
+        fc = self.v.fc
+        self.failsafe = False  # a mode asked for ends PX4's failsafe
+        self._after_landing = Px4Mode.HOLD
+        if mode is self.sync() and mode not in (Px4Mode.TAKEOFF,):
+            return ACCEPTED, None
+        if mode.pilot and not fc.pilot.active:
+            return self._refused(mode)
+        if mode is Px4Mode.OFFBOARD and fc.armed and not self.offboard_signal():
+            return self._refused(mode)
+        if mode is Px4Mode.MISSION:
+            if not fc.mission.items:
+                return self._refused(mode)
+            return self.start_mission()
+        if mode is Px4Mode.TAKEOFF:
+            return self.takeoff(math.nan)
+        if mode is Px4Mode.RTL:
+            return self.rtl()
+        if mode is Px4Mode.LAND:
+            return self.land()
+        return (ACCEPTED, None) if self._enter(mode) else self._refused(mode)
+
+    def _refused(self, mode: Px4Mode) -> tuple[int, None]:
+        """PX4's refusal of a mode whose requirements are not met: said as critical."""
+        self.v.statustext(f"Switching to {mode.title} is currently not available", "critical")
+        return TEMP_REJECTED, None
+
+    def start_mission(self) -> tuple[int, str | None]:
+        """Mission: flown from its current item; on the ground and armed, a takeoff first,
+        to MIS_TAKEOFF_ALT or the first item's height if higher, as PX4 inserts one."""
+        fc = self.v.fc
+        if fc.armed and not fc.flying:
+            first = fc.mission.item(1) if fc.mission.items else None
+            if first is not None and first.command != M.MAV_CMD_NAV_TAKEOFF:
+                altitude = max(fc.params["MIS_TAKEOFF_ALT"], _item_height(self.v, first))
+                if not self._enter(Px4Mode.TAKEOFF):
+                    return self._refused(Px4Mode.MISSION)
+                ok, why = fc.guided.takeoff(altitude)
+                if not ok:
+                    return TEMP_REJECTED, why
+                self.v.statustext("Executing Mission", "info")
+                self.v.statustext(f"Climb to {altitude:.1f} meters above home", "info")
+                self._set(Px4Mode.MISSION)
+                self._pending_mission = True
+                self.v.state_changed()
+                return ACCEPTED, None
+        if not self._enter(Px4Mode.MISSION):
+            return self._refused(Px4Mode.MISSION)
+        self.v.statustext("Executing Mission", "info")
+        return ACCEPTED, None
+
+    def takeoff(self, altitude_amsl: float) -> tuple[int, str | None]:
+        """AUTO.TAKEOFF: to ``altitude_amsl`` [m] (NaN: MIS_TAKEOFF_ALT above home)."""
+        v, fc = self.v, self.v.fc
+        if math.isnan(altitude_amsl):
+            rel = fc.params["MIS_TAKEOFF_ALT"]
+            v.statustext(f"Using default takeoff altitude: {rel:.1f} m", "info")
+        else:
+            rel = altitude_amsl - (v.home.alt + fc.home[2])
+        if not self._enter(Px4Mode.TAKEOFF):
+            return self._refused(Px4Mode.TAKEOFF)
+        if not fc.armed or fc.flying:
+            return ACCEPTED, None  # taken off when armed, or held where it flies
+        if rel - fc.state[2] < TAKEOFF_MIN_M:
+            v.statustext("Already higher than takeoff altitude", "critical")
+            return ACCEPTED, None
+        ok, why = fc.guided.takeoff(max(rel, 0.5))
+        return (ACCEPTED, None) if ok else (TEMP_REJECTED, why)
+
+    def land(self) -> tuple[int, str | None]:
+        fc = self.v.fc
+        if not self._enter(Px4Mode.LAND):
+            return self._refused(Px4Mode.LAND)
+        if fc.flying:
+            self.v.statustext("Landing at current position", "info")
+        return ACCEPTED, None
+
+    def rtl(self, said: bool = True) -> tuple[int, str | None]:
+        """Return; ``said``: "Returning to launch", as PX4's commander says for a command
+        (a failsafe's Return says only the failsafe)."""
+        v, fc = self.v, self.v.fc
+        if not self._enter(Px4Mode.RTL):
+            return self._refused(Px4Mode.RTL)
+        if said:
+            v.statustext("Returning to launch", "info")
+        if fc.flying:
+            top = fc.ref.z - fc.home[2]
+            v.statustext(f"RTL: start return at {v.home.alt + fc.home[2] + top:.0f} m "
+                         f"({top:.0f} m above destination)", "info")  # fmt: skip
+        return ACCEPTED, None
+
+    def armed_now(self) -> None:
+        """After an arm: AUTO.TAKEOFF or Mission waiting on the ground go."""
+        fc = self.v.fc
+        if self.mode is Px4Mode.TAKEOFF and not fc.flying:
+            fc.guided.takeoff(max(fc.params["MIS_TAKEOFF_ALT"], 0.5))
+
+    # --- commands and setpoints ---------------------------------------------------------
+
+    def on_command(self, cmd) -> tuple[int, str | None] | None:
+        """PX4's reading of ``cmd`` where it differs from ArduCopter's; None: the shared one."""
+        v, fc = self.v, self.v.fc
+        c = cmd.command
+        if not cmd.is_int:
+            cmd.frame = M.MAV_FRAME_GLOBAL  # PX4 reads COMMAND_LONG's altitudes as AMSL
+        if c == M.MAV_CMD_DO_SET_MODE:
+            if not math.isfinite(cmd.p[0]) or not math.isfinite(cmd.p[1]):
+                return DENIED, "Mode: base and custom mode must be numbers"
+            sub = int(cmd.p[2]) if math.isfinite(cmd.p[2]) else 0
+            return self.set_mode(int(cmd.p[0]), (int(cmd.p[1]) << 16) | (sub << 24))
+        if c == M.MAV_CMD_NAV_TAKEOFF:
+            alt = cmd.p[6]
+            if cmd.is_int and cmd.frame in commands.GLOBAL_FRAMES_RELATIVE and math.isfinite(alt):
+                alt += v.home.alt + fc.home[2]
+            return self.takeoff(alt)
+        if c == M.MAV_CMD_NAV_LAND:
+            return self.land()
+        if c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self.rtl()
+        if c == M.MAV_CMD_MISSION_START:
+            if not fc.mission.items:
+                return self._refused(Px4Mode.MISSION)
+            return self.start_mission()
+        if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            return self._arm_disarm(cmd)
+        if c == M.MAV_CMD_DO_REPOSITION and fc.flying:
+            return self._reposition(cmd)
+        return None
+
+    def _reposition(self, cmd) -> tuple[int, str | None] | None:
+        """PX4 flies a reposition in Hold, from any mode, unless its target is outside the
+        geofence: then it says so and stays (the command was accepted)."""
+        v, fc = self.v, self.v.fc
+        lat, lon, alt = cmd.p[4], cmd.p[5], cmd.p[6]
+        if all(math.isfinite(x) for x in (lat, lon, alt)) and fc.fence.enabled(fc.params):
+            if cmd.is_int and cmd.frame in commands.GLOBAL_FRAMES_RELATIVE:
+                alt += v.home.alt + fc.home[2]
+            target = v.home.to_local(lat, lon, alt) if (lat, lon) != (0.0, 0.0) else None
+            if target is not None and fc.fence.breached(target, fc.home, fc.params):
+                v.statustext("Reposition is outside geofence", "critical")
+                return ACCEPTED, None
+        if self.mode is not Px4Mode.HOLD:
+            self._enter(Px4Mode.HOLD)
+        return None  # flown by the shared handler, in Hold's GUIDED
+
+    def _arm_disarm(self, cmd) -> tuple[int, str | None]:
+        fc = self.v.fc
+        arm, code = cmd.p[0], cmd.p[1]
+        if not math.isfinite(arm) or arm not in (0.0, 1.0):
+            return DENIED, "Arm: param1 must be 1 (arm) or 0 (disarm)"
+        force = math.isfinite(code) and round(code) == commands.FORCE_CODE  # MAVSDK sends NaN
+        if arm == 1.0:
+            if fc.armed:
+                return ACCEPTED, None
+            why = None
+            checks = [] if force else fc.arm_checks()
+            if force:
+                pass
+            elif self.sync() is Px4Mode.OFFBOARD and not self.offboard_signal():
+                why = "Resolve system health failures first"
+            elif self.mode.pilot and not fc.pilot.active:
+                why = "manual control lost"
+            elif checks:
+                why = checks[0].removeprefix("PreArm: ")
+            elif not fc.on_ground:
+                why = "vehicle is not on the ground"
+            if why is None:
+                ok, why = fc.arm(True)
+                why = None if ok else why
+            if why is not None:
+                self.v.statustext(f"Arming denied: {why}", "critical")
+                return FAILED, None
+            self.armed_now()
+            return ACCEPTED, None
+        if not fc.armed:
+            return ACCEPTED, None
+        fc.last_disarm = "command"
+        ok, why = fc.disarm(force)
+        if not ok:
+            return TEMP_REJECTED, "Disarming denied: not landed"
+        return ACCEPTED, None
+
+    def setpoint(self, handler, link, msg) -> None:
+        """A setpoint: the offboard signal (PX4 counts it in any mode), flown in OFFBOARD."""
+        self._signal = (self.v.fc.t, self.v.wall_clock())
+        self._offboard_lost = False
+        if self.sync() is Px4Mode.OFFBOARD:
+            handler(self.v, link, msg)
+
+    # --- parameters ---------------------------------------------------------------------
+
+    def saved(self) -> dict[str, float | int]:
+        """What the parameter file keeps: the listed values that differ from the defaults
+        (the flight code's are derived again at every start)."""
+        return {k: v for k, v in self.v.fc.params.changed().items() if k in self.index}
+
+    def hash_check(self) -> int:
+        """A CRC-32 of every parameter's name and value: equal hashes, equal lists."""
+        crc = 0
+        p = self.v.fc.params
+        for name in self.names:
+            value, _ = wire_value(name, p[name])
+            crc = zlib.crc32(name.encode() + struct.pack("<f", value), crc)
+        return crc
+
+    def hash_message(self):
+        value = struct.unpack("<f", struct.pack("<I", self.hash_check()))[0]
+        return self.v._builder.param_value_encode(HASH_NAME.encode(), value,
+                                                  M.MAV_PARAM_TYPE_UINT32, len(self.names),
+                                                  HASH_INDEX)  # fmt: skip
+
+    def value_message(self, name: str):
+        value, ptype = wire_value(name, self.v.fc.params[name])
+        return self.v._builder.param_value_encode(name.encode(), value, ptype, len(self.names),
+                                                  self.index[name])  # fmt: skip
+
+    def on_param_request_list(self, link, msg) -> None:
+        v = self.v
+        v.send(link, self.hash_message())
+        for name in self.names:
+            v.send(link, self.value_message(name))
+
+    def on_param_request_read(self, link, msg) -> None:
+        v = self.v
+        if msg.param_index >= 0:
+            if msg.param_index >= len(self.names):
+                v.statustext(f"param index {msg.param_index} out of range", "warning", link)
+                return
+            v.send(link, self.value_message(self.names[msg.param_index]))
+            return
+        name = decode_id(msg.param_id).upper()
+        if name == HASH_NAME:
+            v.send(link, self.hash_message())
+        elif name in self.index:
+            v.send(link, self.value_message(name))
+        else:
+            v.statustext(f"unknown parameter {name[:40]!r}", "warning", link)
+
+    def on_param_set(self, link, msg) -> None:
+        """Validated by the table; PX4's own are carried into the flight code's at once
+        (``derive``), in one update: a value the flight code refuses changes nothing."""
+        v = self.v
+        name = decode_id(msg.param_id).upper()
+        if name == HASH_NAME:
+            return  # PX4: the ground station has the list cached; stop sending it
+        if name not in self.index:
+            v.params.refused += 1
+            v.statustext(f"PARAM_SET refused: unknown parameter {name[:40]!r}", "warning")
+            return
+        p = v.fc.params
+        before = p.as_dict()
+        version = p.version
+        try:
+            value = from_wire(name, float(msg.param_value), msg.param_type)
+            if not math.isfinite(value):
+                raise ParameterError(f"{name}: {value} is not finite; valid range "
+                                     f"{SPECS[name].range_text()}")  # fmt: skip
+            new = {**before, name: coerce(name, value)}
+            capacity = 1000.0 * v.fc.sim.battery.spec.capacity_ah
+            p.update({name: value, **derive(new, capacity)})
+        except ParameterError as exc:
+            v.params.refused += 1
+            v.broadcast(self.value_message(name))
+            v.statustext(f"PARAM_SET refused: {exc}", "warning")
+            return
+        store = v.params.store
+        if store is not None and p.version != version:
+            try:
+                store.save(self.saved())
+            except OSError as exc:
+                p.update(before)
+                v.params.refused += 1
+                v.broadcast(self.value_message(name))
+                v.statustext(f"PARAM_SET refused: cannot save ({exc})", "warning")
+                return
+        v.broadcast(self.value_message(name))
+        if p.version != version and SPECS[name].reboot:
+            v.statustext(f"{name} set: takes effect after reboot", "warning")
+
+    # The messages PX4 handles its own way (the vehicle's own handlers take the rest).
+    HANDLERS: ClassVar[dict] = {
+        "PARAM_REQUEST_LIST": lambda v, link, m: v.px4.on_param_request_list(link, m),
+        "PARAM_REQUEST_READ": lambda v, link, m: v.px4.on_param_request_read(link, m),
+        "PARAM_SET": lambda v, link, m: v.px4.on_param_set(link, m),
+        "SET_POSITION_TARGET_LOCAL_NED":
+            lambda v, link, m: v.px4.setpoint(setpoints.on_local_ned, link, m),
+        "SET_POSITION_TARGET_GLOBAL_INT":
+            lambda v, link, m: v.px4.setpoint(setpoints.on_global_int, link, m),
+        "SET_ATTITUDE_TARGET":
+            lambda v, link, m: v.px4.setpoint(setpoints.on_attitude_target, link, m),
+    }  # fmt: skip
+
+
+def _item_height(vehicle, item) -> float:
+    """A mission item's height above home [m], from its frame."""
+    if item.frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT):
+        return item.z - vehicle.home.alt
+    return item.z

@@ -28,11 +28,13 @@ failsafes on its own clock.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -42,7 +44,8 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-__all__ = ["ArduCopterSitl", "QuadSitl", "Sitl", "SitlError", "start_arducopter", "start_quad_sitl"]
+__all__ = ["ArduCopterSitl", "Px4Sitl", "QuadSitl", "QuadSitlPx4", "Sitl", "SitlError",
+           "start_arducopter", "start_px4", "start_quad_sitl"]  # fmt: skip
 
 M = mavutil.mavlink
 WALL_SLACK_S = 15.0  # s of wall time a wait may take beyond its simulated timeout
@@ -53,6 +56,14 @@ COPTER_MODES = {
     "LAND": 9, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21,
 }  # fmt: skip
 MODE_NAMES = {v: k for k, v in COPTER_MODES.items()}
+PX4_ENV = "QUAD_SITL_PX4"
+# PX4's modes by the names pymavlink gives them: (main mode, sub-mode) of custom_mode.
+PX4_MODES = {
+    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "READY": (4, 1), "TAKEOFF": (4, 2),
+    "HOLD": (4, 3), "MISSION": (4, 4), "RTL": (4, 5), "LAND": (4, 6), "OFFBOARD": (6, 0),
+    "STABILIZED": (7, 0),
+}  # fmt: skip
+PX4_NAMES = {(main << 16) | (sub << 24): k for k, (main, sub) in PX4_MODES.items()}
 
 
 def cli_command(*args: str) -> list[str]:
@@ -79,6 +90,7 @@ class Sitl:
     or call ``close``."""
 
     kind = "sitl"
+    autopilot = "ardupilot"
 
     def __init__(self, proc: subprocess.Popen, port: int, workdir: Path, log: Path,
                  speedup: float = 1.0) -> None:  # fmt: skip
@@ -145,6 +157,8 @@ class Sitl:
         if msg is None or msg.get_type() == "BAD_DATA":
             return None
         kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.get_srcComponent() != 1:
+            return msg  # another component's (PX4 SITL has several): not the autopilot's mode
         self.last[kind] = msg
         if kind == "STATUSTEXT":
             self.texts.append(msg.text)
@@ -205,7 +219,8 @@ class Sitl:
     @property
     def mode(self) -> str:
         hb = self.last.get("HEARTBEAT")
-        return MODE_NAMES.get(hb.custom_mode, str(hb.custom_mode)) if hb else ""
+        names = PX4_NAMES if self.autopilot == "px4" else MODE_NAMES
+        return names.get(hb.custom_mode, str(hb.custom_mode)) if hb else ""
 
     @property
     def armed(self) -> bool:
@@ -234,7 +249,12 @@ class Sitl:
         return (lp.x, lp.y) if lp else (0.0, 0.0)
 
     def wait_mode(self, name: str, timeout: float = 10.0) -> None:
-        self.wait_message("HEARTBEAT", lambda m: m.custom_mode == COPTER_MODES[name], timeout)
+        if self.autopilot == "px4":
+            main, sub = PX4_MODES[name]
+            number = (main << 16) | (sub << 24)
+        else:
+            number = COPTER_MODES[name]
+        self.wait_message("HEARTBEAT", lambda m: m.custom_mode == number, timeout)
 
     def wait_armed(self, armed: bool = True, timeout: float = 10.0) -> None:
         def ok(m):
@@ -290,8 +310,11 @@ class Sitl:
         return ack.result
 
     def set_mode(self, name: str, wait: bool = True) -> int:
-        result = self.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                              COPTER_MODES[name])  # fmt: skip
+        flag = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.autopilot == "px4":
+            result = self.command(M.MAV_CMD_DO_SET_MODE, flag, *PX4_MODES[name])
+        else:
+            result = self.command(M.MAV_CMD_DO_SET_MODE, flag, COPTER_MODES[name])
         if wait and result == M.MAV_RESULT_ACCEPTED:
             self.wait_mode(name)
         return result
@@ -306,6 +329,13 @@ class Sitl:
         return self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
 
     def takeoff(self, altitude: float) -> int:
+        """NAV_TAKEOFF to ``altitude`` m above home (PX4 reads param7 as AMSL: NaN there is
+        its MIS_TAKEOFF_ALT)."""
+        if self.autopilot == "px4":
+            hp = self.last.get("HOME_POSITION") or self.wait_message("HOME_POSITION", timeout=10)
+            amsl = float("nan") if math.isnan(altitude) else hp.altitude / 1000.0 + altitude
+            nan = float("nan")
+            return self.command(M.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, nan, nan, nan, amsl)
         return self.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, altitude)
 
     def goto_ned(self, north: float, east: float, down: float) -> None:
@@ -322,12 +352,21 @@ class Sitl:
     def set_param(self, name: str, value: float, timeout: float = 5.0):
         """PARAM_SET, waiting for its PARAM_VALUE echo; returns that message."""
         ptype = self._param_types.get(name, M.MAV_PARAM_TYPE_REAL32)
-        self.master.mav.param_set_send(self.system, 1, name.encode(), float(value), ptype)
+        sent = float(value)
+        if self.autopilot == "px4" and ptype == M.MAV_PARAM_TYPE_INT32:  # PX4's bytewise ints
+            sent = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        self.master.mav.param_set_send(self.system, 1, name.encode(), sent, ptype)
         return self.wait_message(
             "PARAM_VALUE",
-            lambda m: m.param_id == name and abs(m.param_value - value) < 1e-4,
+            lambda m: m.param_id == name and abs(self.param_number(m) - value) < 1e-4,
             timeout,
         )
+
+    def param_number(self, msg) -> float:
+        """A PARAM_VALUE's value as a number: PX4 sends its INT32s bytewise."""
+        if self.autopilot == "px4" and msg.param_type == M.MAV_PARAM_TYPE_INT32:
+            return float(struct.unpack("<i", struct.pack("<f", msg.param_value))[0])
+        return msg.param_value
 
     def get_param(self, name: str, timeout: float = 5.0):
         """PARAM_REQUEST_READ by name; returns the PARAM_VALUE (value and param_type)."""
@@ -436,6 +475,24 @@ class QuadSitl(Sitl):
     kind = "quad-sitl"
 
 
+class QuadSitlPx4(QuadSitl):
+    """``quad-sitl run --autopilot px4``."""
+
+    autopilot = "px4"
+
+
+class Px4Sitl(Sitl):
+    """PX4's own SITL with its SIH quadrotor (``build/px4_sitl_default/bin/px4``)."""
+
+    kind = "px4"
+    autopilot = "px4"
+
+    def wait_ready(self, timeout: float = 120.0) -> None:
+        """Also until HOME_POSITION is set (PX4 takes off and returns to it)."""
+        super().wait_ready(timeout)
+        self.wait_message("HOME_POSITION", timeout=timeout)
+
+
 class ArduCopterSitl(Sitl):
     """ArduCopter's SITL binary (``build/sitl/bin/arducopter``)."""
 
@@ -483,6 +540,7 @@ def start_quad_sitl(
     params: dict[str, float] | None = None,
     speedup: float | str = 10,
     extra: tuple[str, ...] = (),
+    autopilot: str = "ardupilot",
 ) -> QuadSitl:
     """``quad-sitl run`` in ``workdir`` (a new temporary folder if None: its parameter file and
     mission are kept there), on a free port, with ``params`` set, at ``speedup``."""
@@ -490,7 +548,7 @@ def start_quad_sitl(
     folder.mkdir(parents=True, exist_ok=True)
     port = free_udp_port()
     args = ["run", "--out", f"udp:127.0.0.1:{port}", "--state-dir", str(folder),
-            "--speedup", str(speedup), "--quiet", *extra]  # fmt: skip
+            "--speedup", str(speedup), "--quiet", "--autopilot", autopilot, *extra]  # fmt: skip
     pf = _params_file(folder, params)
     if pf is not None:
         args += ["--params", str(pf)]
@@ -498,9 +556,78 @@ def start_quad_sitl(
     with log.open("w") as out:
         proc = subprocess.Popen(cli_command(*args), stdout=out, stderr=subprocess.STDOUT,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1"})  # fmt: skip
-    v = QuadSitl(proc, port, folder, log, _speed(speedup))
+    cls = QuadSitlPx4 if autopilot == "px4" else QuadSitl
+    v = cls(proc, port, folder, log, _speed(speedup))
     v.request_streams()
     return v
+
+
+def px4_binary(binary: str | Path | None = None) -> Path | None:
+    """PX4's SITL binary given, or named by QUAD_SITL_PX4, or None."""
+    b = binary or os.environ.get(PX4_ENV)
+    return Path(b).resolve() if b else None
+
+
+def start_px4(
+    binary: str | Path | None = None,
+    workdir: Path | str | None = None,
+    params: dict[str, float] | None = None,
+    speedup: float = 10,
+) -> Px4Sitl:
+    """PX4 SITL from ``binary`` (``build/px4_sitl_default/bin/px4``, or QUAD_SITL_PX4) with
+    its SIH quadrotor, headless, as instance N in ``workdir`` (its parameters and logs are
+    kept there), N chosen so that its API port 14540 + N is free; ``params`` set over
+    MAVLink once it heartbeats. PX4's start-up stretches its link timeouts by the speed
+    factor; they are set back to PX4's defaults (or ``params``), as quad-sitl keeps them."""
+    exe = px4_binary(binary)
+    if exe is None:
+        raise SitlError(f"no PX4 binary: pass one or set {PX4_ENV}")
+    proc, port, folder, log = launch_px4(exe, workdir, speedup)
+    v = Px4Sitl(proc, port, folder, log, float(speedup))
+    v.request_streams()
+    for name, value in {"COM_DL_LOSS_T": 10, "COM_OF_LOSS_T": 1.0, **(params or {})}.items():
+        v.get_param(name)
+        v.set_param(name, value)
+    return v
+
+
+def launch_px4(
+    exe: Path, workdir: Path | str | None = None, speedup: float = 10
+) -> tuple[subprocess.Popen, int, Path, Path]:
+    """PX4 SITL's process alone, for a client of one's own (MAVSDK) on its API port: returns
+    (process, the port it sends to, its folder, its log)."""
+    folder = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="px4-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    instance, lock = _free_px4_instance()
+    env = {**os.environ, "HEADLESS": "1", "PX4_SIM_MODEL": "sihsim_quadx",
+           "PX4_SIMULATOR": "sihsim", "PX4_SIM_SPEED_FACTOR": f"{speedup:g}"}  # fmt: skip
+    log = folder / f"px4-{instance}.log"
+    with log.open("w") as out:
+        proc = subprocess.Popen([str(exe), "-d", "-i", str(instance), "-w", str(folder),
+                                 str(exe.parents[1] / "etc")], cwd=folder, env=env,
+                                stdout=out, stderr=subprocess.STDOUT)  # fmt: skip
+    proc.instance_lock = lock  # held as long as the process object is
+    return proc, 14540 + instance, folder, log
+
+
+def _free_px4_instance():
+    """(N, its lock): an instance N whose ports (14540 + N, and PX4's own 14580 + N,
+    18570 + N) are free, held by a lock file until the lock is closed, so that tests in
+    parallel processes never take the same one before its PX4 has bound them."""
+    import fcntl
+
+    for n in range(1, 200):
+        lock = open(Path(tempfile.gettempdir()) / f"quad-sitl-px4-{n}.lock", "w")  # noqa: SIM115
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            for port in (14540 + n, 14580 + n, 18570 + n):
+                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                    s.bind(("127.0.0.1", port))
+        except OSError:
+            lock.close()
+            continue
+        return n, lock
+    raise SitlError("no free PX4 instance ports")
 
 
 def arducopter_binary(binary: str | Path | None = None) -> Path | None:

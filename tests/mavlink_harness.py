@@ -31,6 +31,7 @@ class Harness:
         state_dir=None,
         backend="python",
         vehicle=None,
+        autopilot="ardupilot",
     ):
         """``wall_clock`` defaults to simulated time: the harness runs at 1x by its own clock.
         With ``backend="compiled"`` ``run`` flies as the server does, several ticks a call.
@@ -47,7 +48,7 @@ class Harness:
             files = MissionFiles(state_dir, system_id) if state_dir is not None else None
             self.vehicle = MavlinkVehicle(
                 self.fc, system_id, Home(), store, wall_clock=clock, signing=signing,
-                mission_files=files,
+                mission_files=files, autopilot=autopilot,
             )  # fmt: skip
         self.vehicle.raise_errors = True
         self.link = MemoryLink(system_id)

@@ -21,6 +21,7 @@ from pathlib import Path
 from quad_sitl.testing import SitlError, start_arducopter, start_quad_sitl
 
 from tests.compat.differences import DIFFERENCES
+from tests.compat.px4 import MARK as PX4_MARK
 from tests.compat.scenarios import SCENARIOS
 
 HERE = Path(__file__).resolve().parent
@@ -127,7 +128,9 @@ deliberate differences, {totals["open"]} open.**
 | scenario | what is flown | ArduCopter's result | quad-sitl's | verdict |
 |---|---|---|---|---|
 """
-    TABLE.write_text(head + "\n".join(rows) + "\n" + FOOTER)
+    # The PX4 section after it is tests/compat/px4.py's: kept as it is.
+    px4 = TABLE.read_text().partition(PX4_MARK)[1:] if TABLE.exists() else ("", "")
+    TABLE.write_text(head + "\n".join(rows) + "\n" + FOOTER + "".join(px4))
     return f"{totals}"
 
 

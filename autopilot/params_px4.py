@@ -55,6 +55,13 @@ PX4: tuple[ParamSpec, ...] = (
     _p("RTL_RETURN_ALT", 30.0, "m", 2.0, 3000.0, "Return climbs to this above home first"),
     _p("RTL_DESCEND_ALT", 10.0, "m", 2.0, 100.0, "height Return descends to before landing", acts=False),  # noqa: E501
     _p("RTL_LAND_DELAY", 0.0, "s", 0.0, 60.0, "Return hovers above home this long, then lands"),
+    # Follow-me (AUTO.FOLLOW_TARGET): where the vehicle flies relative to the target.
+    _p("FLW_TGT_HT", 8.0, "m", 8.0, 100.0, "height above home while following"),
+    _p("FLW_TGT_DST", 8.0, "m", 1.0, 100.0, "horizontal distance from the target"),
+    _p("FLW_TGT_FA", 180.0, "deg", -180.0, 180.0, "angle from the target's heading: 180 behind, 90 to its right"),  # noqa: E501
+    _p("FLW_TGT_RS", 0.1, "", 0.0, 1.0, "responsiveness to the target's movements", acts=False),
+    _p("FLW_TGT_ALT_M", 0, "", 0, 2, "altitude mode: 0 constant above home (1 terrain, 2 the target's: not here)", int),  # noqa: E501
+    _p("FLW_TGT_MAX_VEL", 5.0, "m/s", 0.0, 20.0, "orbital speed limit", acts=False),
     # Position control.
     _p("MPC_XY_CRUISE", 5.0, "m/s", 0.2, 20.0, "horizontal speed of missions, Return, goto"),
     _p("MPC_XY_VEL_MAX", 12.0, "m/s", 0.2, 20.0, "horizontal speed limit", acts=False),

@@ -50,6 +50,7 @@ class Px4Mode(enum.Enum):
     MISSION = (4, 4, Mode.AUTO, "Mission")
     RTL = (4, 5, Mode.RTL, "Return")
     LAND = (4, 6, Mode.LAND, "Land")
+    FOLLOW = (4, 8, Mode.GUIDED, "Follow target")  # AUTO.FOLLOW_TARGET
     OFFBOARD = (6, 0, Mode.GUIDED, "Offboard")
     STABILIZED = (7, 0, Mode.STABILIZE, "Stabilized")
 
@@ -71,7 +72,7 @@ class Px4Mode(enum.Enum):
 
 BY_CUSTOM = {m.custom_mode: m for m in Px4Mode}
 OTHER_MAIN = {5: "Acro", 8: "Rattitude"}
-OTHER_AUTO = {7: "Return to ground station", 8: "Follow target", 9: "Precision land",
+OTHER_AUTO = {7: "Return to ground station", 9: "Precision land",
               10: "VTOL takeoff"}  # fmt: skip
 # What a mode of the flight controller shows as when it was not asked for by PX4's name (a
 # failsafe's RTL or LAND, the fence's BRAKE).

@@ -46,6 +46,7 @@ HASH_NAME = "_HASH_CHECK"
 HASH_INDEX = 65535  # PARAM_VALUE's param_index -1, as PX4 sends it
 ACCEPTED, TEMP_REJECTED, DENIED = commands.ACCEPTED, commands.TEMP_REJECTED, commands.DENIED
 FAILED = commands.FAILED
+TARGET_LOST_S = 2.5  # s without FOLLOW_TARGET: the target is not followed
 GCS_SEEN_S = 2.5  # s: a link has a ground station while its heartbeats are this recent
 TEXT_KEEP_S = 5.0  # s: a text held for a link without one goes out if it comes back by then
 TEXTS_HELD = 50  # per link
@@ -107,6 +108,8 @@ class Px4:
         self._delayed: tuple[Px4Mode, float] | None = None  # (action, sim s) after a Hold
         self._after_landing = Px4Mode.HOLD  # the mode a landing's disarm ends in
         self._offboard_lost = False  # the offboard-loss failsafe ran for this silence
+        self._target: tuple | None = None  # FOLLOW_TARGET: (north, east, (vn, ve), sim, wall)
+        self._target_heading: float | None = None  # rad, NED: the way the target goes
         self.apply_params()
         self.boot()
 
@@ -189,10 +192,50 @@ class Px4:
             self._rtl_phase = phase
         else:
             self._rtl_phase = ""
+        if mode is Px4Mode.FOLLOW:
+            self._follow()
         wants_offboard = mode is Px4Mode.OFFBOARD or (self.failsafe and
                                                       self._intent is Px4Mode.OFFBOARD)  # fmt: skip
         if wants_offboard and fc.armed and not self._offboard_lost and not self.offboard_signal():
             self._offboard_loss()
+
+    def on_follow_target(self, link, msg) -> None:
+        """FOLLOW_TARGET: where the target is (lat, lon, AMSL alt) and goes (NED m/s)."""
+        if not (msg.est_capabilities & 1) or not all(
+                math.isfinite(x) for x in (msg.lat, msg.lon)):  # fmt: skip
+            return
+        v = self.v
+        north, east, _ = v.home.ned(msg.lat * 1e-7, msg.lon * 1e-7, v.home.alt)
+        vel = tuple(float(x) if math.isfinite(x) else 0.0 for x in msg.vel[:2])
+        if not msg.est_capabilities & 2:
+            vel = (0.0, 0.0)
+        self._target = (north, east, vel, v.fc.t, v.wall_clock())
+
+    def _follow(self) -> None:
+        """AUTO.FOLLOW_TARGET: FLW_TGT_DST from the target at FLW_TGT_FA from its heading
+        (the direction it moves; held while it stands), FLW_TGT_HT above home, facing it,
+        at its velocity. A target silent for TARGET_LOST_S is not followed: the vehicle
+        stops where it is (GUIDED's timeout)."""
+        fc = self.v.fc
+        if self._target is None or not fc.flying:
+            return
+        north, east, (vn, ve), sim, wall = self._target
+        age = fc.t - sim
+        if age > TARGET_LOST_S and self.v.wall_clock() - wall > TARGET_LOST_S:
+            return
+        p = fc.params
+        north, east = north + vn * age, east + ve * age  # where it is now, at its speed
+        x = fc.state
+        if math.hypot(vn, ve) > 0.3:
+            self._target_heading = math.atan2(ve, vn)
+        elif self._target_heading is None:
+            self._target_heading = math.atan2(east - (-x[1]), north - x[0])
+        angle = self._target_heading + math.radians(p["FLW_TGT_FA"])
+        n = north + p["FLW_TGT_DST"] * math.cos(angle)
+        e = east + p["FLW_TGT_DST"] * math.sin(angle)
+        face = math.atan2(east - (-x[1]), north - x[0])  # NED yaw toward the target
+        position = (n, -e, fc.home[2] + p["FLW_TGT_HT"])
+        fc.guided.set_target(position, (vn, -ve, 0.0), None, -face)
 
     def _offboard_loss(self) -> None:
         """COM_OBL_RC_ACT, as PX4 runs it without pilot input: Position, Altitude and Manual
@@ -404,6 +447,10 @@ class Px4:
             return ACCEPTED, None
         if mode.pilot and not fc.pilot.active:
             return self._refused(mode)
+        if mode is Px4Mode.FOLLOW and not (fc.armed and fc.flying):
+            return self._refused(mode)
+        if mode is Px4Mode.FOLLOW:
+            self._target_heading = None
         if mode is Px4Mode.OFFBOARD and fc.armed and not self.offboard_signal():
             return self._refused(mode)
         if mode is Px4Mode.MISSION:
@@ -684,6 +731,7 @@ class Px4:
             lambda v, link, m: v.px4.setpoint(setpoints.on_local_ned, link, m),
         "SET_POSITION_TARGET_GLOBAL_INT":
             lambda v, link, m: v.px4.setpoint(setpoints.on_global_int, link, m),
+        "FOLLOW_TARGET": lambda v, link, m: v.px4.on_follow_target(link, m),
         "SET_ATTITUDE_TARGET":
             lambda v, link, m: v.px4.setpoint(setpoints.on_attitude_target, link, m),
     }  # fmt: skip

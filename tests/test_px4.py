@@ -320,6 +320,15 @@ def test_data_link_loss_is_said_and_regained_with_nav_dll_act_off():
     assert "Failsafe activated" not in texts
 
 
+@pytest.mark.slow
+def test_mavsdk_follow_me(vehicle):
+    s = _flow(vehicle, "follow_me")
+    assert s["started"]["mode"] == "FOLLOW_ME" and s["stopped"]["mode"] == "HOLD"
+    f = s["following"]
+    assert abs(f["behind"] - 8) < 1.5 and abs(f["east"]) < 0.5 and abs(f["up"] - 8) < 0.5
+    assert s["landed"]["mode"] == "HOLD"
+
+
 # --- the same flows against PX4's own SITL, where a build is given (--px4 BINARY) ----------
 
 PX4_MODES_SEEN = {
@@ -334,6 +343,11 @@ PX4_MODES_SEEN = {
     ),
     "mission": lambda s: s["finished"]["progress"][-1] == 3,
     "geofence": lambda s: s["uploaded"]["points"] == 4,
+    "follow_me": lambda s: (
+        s["started"]["mode"] == "FOLLOW_ME"
+        and s["stopped"]["mode"] == "HOLD"
+        and abs(s["following"]["behind"] - 8) < 2
+    ),
 }
 
 
@@ -357,3 +371,32 @@ def test_the_mavsdk_flows_fly_against_px4_sitl_itself(flow, tmp_path, px4_binary
     assert PX4_MODES_SEEN[flow](steps), steps
     if flow == "params":
         assert not steps["refused"]["ok"]  # PX4 takes an out-of-range value
+
+
+def test_a_fleet_of_px4_vehicles_boots_in_hold_and_flies_in_one_batch(tmp_path):
+    """``--count 3 --autopilot px4``: each vehicle is PX4 (Hold, its own PX4 parameter file),
+    and a takeoff asked of one flies that one alone."""
+    from quad_sitl.mavlink_io.links import free_udp_block, free_udp_port
+    from quad_sitl.tools.cli import build_parser
+    from quad_sitl.tools.run import build_fleet
+
+    args = build_parser().parse_args(["run", "--count", "3", "--autopilot", "px4",
+                                      "--gcs-port", str(free_udp_port()), "--sdk-port",
+                                      str(free_udp_block(3)), "--state-dir", str(tmp_path),
+                                      "--each", "1:MIS_TAKEOFF_ALT=4"])  # fmt: skip
+    fleet, _ = build_fleet(args)
+    try:
+        vehicles = [m.vehicle for m in fleet.members]
+        assert all(v.px4 is not None and v.px4.mode is Px4Mode.HOLD for v in vehicles)
+        second = vehicles[1]
+        assert second.fc.arm()[0]
+        second.px4.takeoff(NAN)
+        for _ in range(400):
+            fleet.step(20)
+        assert second.fc.state[2] == pytest.approx(4.0, abs=0.1)
+        assert second.px4.mode is Px4Mode.HOLD
+        assert [v.fc.state[2] for v in (vehicles[0], vehicles[2])] == [0.0, 0.0]
+        assert (tmp_path / "quad-sitl-px4-sys2.parm").read_text().count("MIS_TAKEOFF_ALT") == 1
+    finally:
+        for link in fleet.links:
+            link.close()

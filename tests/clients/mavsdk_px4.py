@@ -12,11 +12,13 @@ import math
 import sys
 
 from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.follow_me import FollowMeAsync
 from mavsdk.asyncio.plugins.geofence import GeofenceAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.follow_me import Config, TargetLocation
 from mavsdk.plugins.geofence import FenceType, GeofenceData, Point, Polygon
 from mavsdk.plugins.mission import MissionItem, MissionPlan
 from mavsdk.plugins.offboard import Attitude, PositionNedYaw, VelocityBodyYawspeed, VelocityNedYaw
@@ -215,8 +217,35 @@ async def geofence(system) -> None:
     report("uploaded", points=len(corners))
 
 
+async def follow_me(system) -> None:
+    """FollowMe as its example flies it: a target walking north at 1 m/s, followed from
+    8 m behind at 8 m."""
+    tel, act, fol = TelemetryAsync(system), ActionAsync(system), FollowMeAsync(system)
+    await take_off(tel, act)
+    home = await first(tel.subscribe_home(), lambda h: True, 10)
+    await fol.set_config(Config(8.0, 8.0, 0.1, Config.FollowAltitudeMode.CONSTANT, 8.0, 180.0))
+    await fol.start()
+    mode = await first(tel.subscribe_flight_mode(), lambda m: name(m) == "FOLLOW_ME", 10)
+    report("started", mode=name(mode))
+    north = 10.0
+    for _ in range(30):  # 30 s of the target's walk, a location a second
+        lat = home.latitude_deg + north / 111319.49
+        await fol.set_target_location(
+            TargetLocation(lat, home.longitude_deg, home.absolute_altitude_m, 1.0, 0.0, 0.0)
+        )
+        await hold(1.0)
+        north += 1.0
+    pv = await first(tel.subscribe_position_velocity_ned(), lambda p: True, 5)
+    report("following", behind=north - 1.0 - pv.position.north_m, east=pv.position.east_m,
+           up=-pv.position.down_m, speed=pv.velocity.north_m_s)  # fmt: skip
+    await fol.stop()
+    mode = await first(tel.subscribe_flight_mode(), lambda m: name(m) != "FOLLOW_ME", 10)
+    report("stopped", mode=name(mode))
+    await land(tel, act)
+
+
 FLOWS = {f.__name__: f for f in (telemetry, params, takeoff_and_land, goto, offboard, mission,
-                                  geofence)}  # fmt: skip
+                                  geofence, follow_me)}  # fmt: skip
 
 
 async def main(port: int, flow: str) -> None:

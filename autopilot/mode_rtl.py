@@ -58,6 +58,16 @@ class Rtl(FlightMode):
         self.phase = "climb"
         return None
 
+    def return_at(self, z: float) -> None:
+        """Return at height ``z`` [m, world] instead of RTL_ALT's rule, or where the vehicle
+        is if higher: for a caller with a rule of its own (PX4's cone, mavlink_io/px4.py).
+        Only before the climb has ended."""
+        if self.phase != "climb":
+            return
+        z = max(z, self.fc.state[2])
+        self.fc.ref.z = z
+        self._target = (self._target[0], self._target[1], z)
+
     def update(self, dt: float) -> None:
         fc = self.fc
         if not (fc.armed and fc.flying):

@@ -205,11 +205,13 @@ DISTURBANCE_KINDS = ("none", "step", "sine", "random")
 
 def listed(autopilot: str = "ardupilot") -> tuple[str, ...]:
     """The parameters an identity lists, in its order: ArduCopter's table (``PARAMS``), or
-    PX4's names and the project's own, alphabetically, as PX4 lists its parameters. The
+    PX4's names and the project's own (the simulation's SIM_* too), alphabetically, as PX4
+    lists its parameters. The
     flight code's ArduCopter names are not in PX4's list: PX4's drive them
     (``params_px4.derive``)."""
     if autopilot == "px4":
-        return tuple(sorted([s.name for s in PX4] + [s.name for s in OWN_PARAMS]))
+        sim = [s.name for s in COPTER if s.name.startswith("SIM_")]  # the simulated pack's
+        return tuple(sorted([s.name for s in PX4] + [s.name for s in OWN_PARAMS] + sim))
     return tuple(s.name for s in PARAMS)
 
 

@@ -31,14 +31,14 @@ PX4: tuple[ParamSpec, ...] = (
     _p("COM_RC_LOSS_T", 0.5, "s", 0.1, 10.0, "pilot input (manual control) silent this long is an RC loss"),  # noqa: E501
     _p("COM_OF_LOSS_T", 1.0, "s", 0.0, 60.0, "offboard setpoints silent this long: COM_OBL_RC_ACT"),
     _p("COM_OBL_RC_ACT", 0, "", 0, 7, "offboard loss action: 0 Position, 1 Altitude, 2 Manual (each Land without pilot input), 3 Return, 4 Land, 5 Hold, 6 Terminate (Land here), 7 Disarm", int),  # noqa: E501
-    _p("COM_FAIL_ACT_T", 5.0, "s", 0.0, 25.0, "a geofence breach's Return or Land holds this long first"),  # noqa: E501
+    _p("COM_FAIL_ACT_T", 5.0, "s", 0.0, 25.0, "a geofence or battery failsafe's Return or Land holds this long first"),  # noqa: E501
     _p("COM_LOW_BAT_ACT", 3, "", 0, 3, "battery action: 0 warning, 2 Land at critical, 3 Return at critical and Land at emergency (1: as 3)", int),  # noqa: E501
     _p("NAV_DLL_ACT", 0, "", 0, 3, f"data link loss action: {LINK_ACTIONS}", int),
     _p("NAV_RCL_ACT", 2, "", 0, 3, f"RC loss action: {LINK_ACTIONS}", int),
     _p("COM_RC_IN_MODE", 1, "", 0, 4, "manual control source (MAVLink only here)", int, acts=False),
     _p("COM_ARM_WO_GPS", 1, "", 0, 2, "arming without GPS (the simulated fix is always 3D)", int, acts=False),  # noqa: E501
     # Battery: the fractions of the pack left at which each stage starts.
-    _p("BAT_LOW_THR", 0.15, "", 0.12, 0.5, "low battery: a warning", acts=False),
+    _p("BAT_LOW_THR", 0.15, "", 0.12, 0.5, "low battery: a warning"),
     _p("BAT_CRIT_THR", 0.07, "", 0.05, 0.5, "critical battery: COM_LOW_BAT_ACT"),
     _p("BAT_EMERGEN_THR", 0.05, "", 0.03, 0.5, "emergency battery: Land"),
     _p("BAT1_CAPACITY", -1.0, "mAh", -1.0, 100000.0, "pack capacity, for the fraction left; -1 the simulated pack's"),  # noqa: E501
@@ -53,6 +53,8 @@ PX4: tuple[ParamSpec, ...] = (
     _p("MIS_TAKEOFF_ALT", 2.5, "m", 0.0, 100.0, "takeoff height of NAV_TAKEOFF without an altitude, and of AUTO.TAKEOFF"),  # noqa: E501
     _p("NAV_ACC_RAD", 2.0, "m", 0.05, 10.0, "a waypoint is reached within this"),
     _p("RTL_RETURN_ALT", 30.0, "m", 2.0, 3000.0, "Return climbs to this above home first"),
+    _p("RTL_CONE_ANG", 45, "deg", 0, 90, "half angle of the cone above home Return stays in within RTL_MIN_DIST; 0 no cone", int),  # noqa: E501
+    _p("RTL_MIN_DIST", 10.0, "m", 0.5, 100.0, "within this of home, Return's height follows the cone"),  # noqa: E501
     _p("RTL_DESCEND_ALT", 10.0, "m", 2.0, 100.0, "height Return descends to before landing", acts=False),  # noqa: E501
     _p("RTL_LAND_DELAY", 0.0, "s", 0.0, 60.0, "Return hovers above home this long, then lands"),
     # Follow-me (AUTO.FOLLOW_TARGET): where the vehicle flies relative to the target.
@@ -77,12 +79,9 @@ PX4: tuple[ParamSpec, ...] = (
 
 PX4_NAMES: tuple[str, ...] = tuple(s.name for s in PX4)
 
-# NAV_DLL_ACT, NAV_RCL_ACT -> FS_GCS_ENABLE, FS_THR_ENABLE (ArduCopter's: 7 Brake, else Land;
-# 1 RTL; 5 Land).
+# NAV_DLL_ACT -> FS_GCS_ENABLE (ArduCopter's: 7 Brake, else Land; 1 RTL; 5 Land): PX4 takes a
+# data-link loss's action at once, as ArduCopter's GCS failsafe does.
 _LINK = {0: 0, 1: 7, 2: 1, 3: 5}
-# COM_LOW_BAT_ACT -> (BATT_FS_LOW_ACT at PX4's critical, BATT_FS_CRT_ACT at its emergency):
-# ArduCopter's 1 Land, 2 RTL.
-_BATTERY = {0: (0, 0), 1: (2, 1), 2: (1, 1), 3: (2, 1)}
 
 
 def _clamp(value: float, lo: float, hi: float) -> float:
@@ -102,19 +101,20 @@ def derive(values: Mapping[str, float | int], capacity_mah: float) -> dict[str, 
                              "has no flight termination")  # fmt: skip
     capacity = v["BAT1_CAPACITY"] if v["BAT1_CAPACITY"] > 0 else capacity_mah
     kinds = (1 if v["GF_MAX_VER_DIST"] > 0 else 0) | (2 if v["GF_MAX_HOR_DIST"] > 0 else 0) | 4
-    low_act, crt_act = _BATTERY[int(v["COM_LOW_BAT_ACT"])]
     return {
         "FS_GCS_ENABLE": _LINK[int(v["NAV_DLL_ACT"])],
         "FS_GCS_TIMEOUT": float(v["COM_DL_LOSS_T"]),
-        "FS_THR_ENABLE": _LINK[int(v["NAV_RCL_ACT"])],
+        "FS_THR_ENABLE": 0,  # NAV_RCL_ACT is the personality's, as PX4's framework runs it
         "RC_FS_TIMEOUT": v["COM_RC_LOSS_T"],
         "FS_OPTIONS": 0,
         "DISARM_DELAY": round(v["COM_DISARM_PRFLT"]),
         "BATT_CAPACITY": round(capacity),
-        "BATT_LOW_MAH": capacity * v["BAT_CRIT_THR"],
-        "BATT_CRT_MAH": capacity * v["BAT_EMERGEN_THR"],
-        "BATT_FS_LOW_ACT": low_act,
-        "BATT_FS_CRT_ACT": crt_act,
+        # The battery's stages are the PX4 personality's (BAT_*_THR of the fraction left):
+        # ArduCopter's battery failsafe is off.
+        "BATT_LOW_MAH": 0.0,
+        "BATT_CRT_MAH": 0.0,
+        "BATT_FS_LOW_ACT": 0,
+        "BATT_FS_CRT_ACT": 0,
         "BATT_LOW_VOLT": 0.0,
         "BATT_CRT_VOLT": 0.0,
         "FENCE_ENABLE": 1 if v["GF_ACTION"] else 0,

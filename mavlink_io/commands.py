@@ -277,8 +277,8 @@ def _set_mission_current(vehicle, link, cmd):
     if not _finite(seq, reset) or seq != int(seq):
         return DENIED, "Set mission current: param1 must be an item number"
     fc = vehicle.fc
-    if seq == -1:
-        seq = fc.mission.current
+    # -1 keeps the item; another is the wire's number (PX4's has no home at item 0)
+    seq = fc.mission.current if seq == -1 else vehicle.missions.mission_seq(int(seq))
     refusal = vehicle.missions.set_current(int(seq), reset=reset == 1)
     return (ACCEPTED, None) if refusal is None else (DENIED, refusal)
 

@@ -14,8 +14,9 @@ The lists themselves, their checks and their files are the control layer's
   an upload abandoned half-way, refused, or killed with the process loses nothing. The new
   list is written to the state directory before the ACCEPTED ack goes out.
 - Download: MISSION_REQUEST_LIST gives MISSION_COUNT (the mission's count includes home at
-  item 0); MISSION_REQUEST_INT and MISSION_REQUEST give the item, in any order, pipelined;
-  the client's final ack is optional.
+  item 0; under the PX4 identity it does not, and PX4's rules for items apply,
+  ``mission_px4.py``); MISSION_REQUEST_INT and MISSION_REQUEST give the item, in any
+  order, pipelined; the client's final ack is optional.
 - MISSION_CLEAR_ALL (refused while AUTO flies the mission), MISSION_SET_CURRENT,
   MISSION_WRITE_PARTIAL_LIST (the mission only, as in ArduPilot).
 - MISSION_ITEM with current = 2 is a GUIDED go-to, current = 3 a change of altitude

@@ -46,6 +46,8 @@ HASH_NAME = "_HASH_CHECK"
 HASH_INDEX = 65535  # PARAM_VALUE's param_index -1, as PX4 sends it
 ACCEPTED, TEMP_REJECTED, DENIED = commands.ACCEPTED, commands.TEMP_REJECTED, commands.DENIED
 FAILED = commands.FAILED
+RC_LOSS_ACTIONS = {1: Px4Mode.HOLD, 2: Px4Mode.RTL, 3: Px4Mode.LAND}  # NAV_RCL_ACT
+BATTERY_TEXTS = {1: "Low battery", 2: "Critical battery", 3: "Emergency battery level"}
 TARGET_LOST_S = 2.5  # s without FOLLOW_TARGET: the target is not followed
 GCS_SEEN_S = 2.5  # s: a link has a ground station while its heartbeats are this recent
 TEXT_KEEP_S = 5.0  # s: a text held for a link without one goes out if it comes back by then
@@ -103,10 +105,14 @@ class Px4:
         self._gcs_lost = False  # COM_DL_LOSS_T without a ground station's heartbeat
         self._links: dict[int, tuple[float, float]] = {}  # link -> (sim, wall) of a GCS beat
         self._held: dict[int, deque] = {}  # link -> texts said while it had no GCS
-        self.failsafe = False  # a failsafe of PX4's own (offboard loss) is flying its action
+        # a failsafe of PX4's own (offboard, manual control, battery, geofence) is flying its
+        # action: HEARTBEAT says CRITICAL, and a mode asked for ends it
+        self.failsafe = False
         self._intent = Px4Mode.HOLD  # the mode asked for before that failsafe
         self._delayed: tuple[Px4Mode, float] | None = None  # (action, sim s) after a Hold
         self._after_landing = Px4Mode.HOLD  # the mode a landing's disarm ends in
+        self.battery_stage = 0  # 0 fine, 1 low, 2 critical, 3 emergency (BAT_*_THR)
+        self._rc_lost = False  # manual control lost (the pilot link's timeout)
         self._offboard_lost = False  # the offboard-loss failsafe ran for this silence
         self._target: tuple | None = None  # FOLLOW_TARGET: (north, east, (vn, ve), sim, wall)
         self._target_heading: float | None = None  # rad, NED: the way the target goes
@@ -155,13 +161,17 @@ class Px4:
         return mode.base_mode(snapshot.armed), mode.custom_mode, status
 
     def update(self) -> None:
-        """What PX4 does between messages: the takeoff ending in Hold, Mission's inserted
-        takeoff, the land detector's texts, Return's stage texts, the offboard loss."""
+        """What PX4 does between messages: the data-link texts, the land detector's, the
+        battery stages, manual-control loss, a failsafe's delayed action, the takeoff ending
+        in Hold, Mission's inserted takeoff, Hold after a landing, Return's stage texts,
+        follow-me, the offboard loss."""
         v = self.v
         fc = v.fc
         mode = self.sync()
         self._check_link()
         self._land_detector()
+        self._battery()
+        self._manual_control()
         self._delayed_action()
         mode = self.sync()
         flying = fc.flying
@@ -175,11 +185,11 @@ class Px4:
                 fc.mission.restart()
                 if not self._enter(Px4Mode.MISSION):
                     self._set(Px4Mode.HOLD)
+        disarmed_now, self._armed = self._armed and not fc.armed, fc.armed
         if not fc.armed and self.failsafe:
             self.failsafe = False  # disarmed: the failsafe is over, the mode asked for is back
             self._enter(self._intent)
             return
-        disarmed_now, self._armed = self._armed and not fc.armed, fc.armed
         if disarmed_now and mode in (Px4Mode.LAND, Px4Mode.RTL):
             # PX4 goes to Hold after a landing disarms; after a mission's RTL, to Mission
             self._enter(self._after_landing)
@@ -352,10 +362,6 @@ class Px4:
             return f"Disarmed by {reason}", "info"
         if "Failsafe" in text or text.startswith("Trying ") or "Unavailable" in text:
             return ("Failsafe activated", "critical") if "Disarming" not in text else None
-        if text.startswith("Battery 1 is low"):
-            return "Critical battery", "emergency"
-        if text.startswith("Battery 1 is critical"):
-            return "Emergency battery level", "emergency"
         if text.endswith("breached"):
             if text.startswith("Max Alt"):
                 said = "Geofence: exceeding maximum altitude above Home"
@@ -381,6 +387,12 @@ class Px4:
         if not self.failsafe:
             self._intent = self.sync()
         self.failsafe = True
+        self._delayed_failsafe(action)
+
+    def _delayed_failsafe(self, action: Px4Mode) -> None:
+        """A failsafe's action as PX4's framework takes it where the user may take over:
+        Hold at once, or first Hold for COM_FAIL_ACT_T and then the action."""
+        fc = self.v.fc
         delay = fc.params["COM_FAIL_ACT_T"]
         if action is Px4Mode.HOLD or delay <= 0.1:
             self.v.statustext("Failsafe activated", "critical")
@@ -390,6 +402,70 @@ class Px4:
                           "critical")  # fmt: skip
         self._enter(Px4Mode.HOLD)
         self._delayed = (action, fc.t + delay)
+
+    def _battery(self) -> None:
+        """PX4's battery stages, on the fraction of the pack left: below BAT_LOW_THR "Low
+        battery" (a warning), BAT_CRIT_THR "Critical battery" and COM_LOW_BAT_ACT (2 Land,
+        3 Return; each held COM_FAIL_ACT_T first), BAT_EMERGEN_THR "Emergency battery level"
+        and Land at once (action 2 and 3). Each stage is said once: the pack does not
+        recharge on the ground (PX4 SITL's simulated one refills at the disarm)."""
+        fc = self.v.fc
+        if not fc.armed:
+            return
+        p = fc.params
+        left = self.battery_left()
+        stage = next((i for i, name in ((3, "BAT_EMERGEN_THR"), (2, "BAT_CRIT_THR"),
+                                        (1, "BAT_LOW_THR")) if left < p[name]), 0)  # fmt: skip
+        if stage <= self.battery_stage:
+            return
+        self.battery_stage = stage
+        action = p["COM_LOW_BAT_ACT"]
+        v = self.v
+        v.statustext(BATTERY_TEXTS[stage], "emergency" if stage > 1 else "warning")
+        if stage == 1 or action == 0 or not fc.flying:
+            v.statustext("Failsafe activated", "critical")  # PX4 says a warning so too
+            return
+        if not self.failsafe:
+            self._intent = self.sync()
+        self.failsafe = True
+        if stage == 3:  # emergency: land now, whatever was held
+            self._delayed = None
+            v.statustext("Failsafe activated", "critical")
+            self._act(Px4Mode.LAND)
+            return
+        self._delayed_failsafe(Px4Mode.RTL if action in (1, 3) else Px4Mode.LAND)
+
+    def _manual_control(self) -> None:
+        """Manual control (MANUAL_CONTROL or RC_CHANNELS_OVERRIDE, PX4's joystick) silent for
+        COM_RC_LOSS_T: NAV_RCL_ACT as PX4's framework takes it, in any mode (COM_RCL_EXCEPT
+        0): Hold at once, Return or Land after COM_FAIL_ACT_T in Hold."""
+        lost = self.v.pilot_link.lost
+        if lost == self._rc_lost:
+            return
+        self._rc_lost = lost
+        fc = self.v.fc
+        action = RC_LOSS_ACTIONS.get(fc.params["NAV_RCL_ACT"])
+        if not lost or action is None or not (fc.armed and fc.flying):
+            return
+        if not self.failsafe:
+            self._intent = self.sync()
+        self.failsafe = True
+        self._delayed_failsafe(action)
+
+    def battery_left(self) -> float:
+        """The fraction of the pack left: of BAT1_CAPACITY, or of the simulated pack's."""
+        fc = self.v.fc
+        capacity = fc.params["BAT1_CAPACITY"]
+        b = fc.sim.battery
+        if capacity <= 0:
+            capacity = 1000.0 * b.spec.capacity_ah
+        return 1.0 - 1000.0 * b.used_ah / capacity if capacity > 0 else 1.0
+
+    def charge_state(self) -> int:
+        """BATTERY_STATUS.charge_state from the stage: OK, LOW, CRITICAL, EMERGENCY."""
+        return (M.MAV_BATTERY_CHARGE_STATE_OK, M.MAV_BATTERY_CHARGE_STATE_LOW,
+                M.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+                M.MAV_BATTERY_CHARGE_STATE_EMERGENCY)[self.battery_stage]  # fmt: skip
 
     def _act(self, mode: Px4Mode) -> None:
         if mode is Px4Mode.RTL:
@@ -528,6 +604,10 @@ class Px4:
             return self._refused(Px4Mode.RTL)
         if said:
             v.statustext("Returning to launch", "info")
+        if fc.flying and fc.mode is Mode.RTL:
+            x = fc.state
+            d = math.hypot(x[0] - fc.home[0], x[1] - fc.home[1])
+            fc.current.return_at(fc.home[2] + return_height(d, x[2] - fc.home[2], fc.params))
         if fc.flying:
             top = fc.ref.z - fc.home[2]
             v.statustext(f"RTL: start return at {v.home.alt + fc.home[2] + top:.0f} m "
@@ -735,6 +815,26 @@ class Px4:
         "SET_ATTITUDE_TARGET":
             lambda v, link, m: v.px4.setpoint(setpoints.on_attitude_target, link, m),
     }  # fmt: skip
+
+
+def return_height(distance: float, height: float, p) -> float:
+    """The height above home [m] Return flies back at, ``distance`` [m] from home at
+    ``height`` [m] (PX4's rule for a multicopter): RTL_RETURN_ALT, but within RTL_MIN_DIST of
+    home only as high as the cone of RTL_CONE_ANG needs (and twice NAV_ACC_RAD at least, or
+    twice the distance inside NAV_ACC_RAD); never a descent, never above RTL_RETURN_ALT
+    unless already higher."""
+    top, acc = p["RTL_RETURN_ALT"], p["NAV_ACC_RAD"]
+    if p["RTL_CONE_ANG"] <= 0:
+        return max(height, top)
+    if distance <= acc:
+        want = 2.0 * distance
+    else:
+        want = top
+        if distance <= p["RTL_MIN_DIST"]:
+            cone = math.radians(min(max(p["RTL_CONE_ANG"], 1), 89))
+            want = min(distance / math.tan(cone), top)
+        want = max(want, 2.0 * acc)
+    return height if want < height else min(want, top)
 
 
 def _item_height(vehicle, item) -> float:

@@ -34,6 +34,8 @@ class PilotLink:
         self.frames = 0  # pilot frames taken
 
     def _from_pilot(self, msg) -> bool:
+        if self.vehicle.px4 is not None:
+            return True  # PX4 takes manual control from any ground station (no SYSID_MYGCS)
         return msg.get_srcSystem() == self.vehicle.fc.params["SYSID_MYGCS"]
 
     def _taken(self) -> None:

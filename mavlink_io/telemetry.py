@@ -224,7 +224,7 @@ class Telemetry:
             energy,
             remaining,
             0,  # time remaining unknown
-            CHARGE_STATES[v.battery_stage]
+            (CHARGE_STATES[v.battery_stage] if self.px4 is None else self.px4.charge_state())
             if volt != 65535
             else M.MAV_BATTERY_CHARGE_STATE_UNDEFINED,
         )

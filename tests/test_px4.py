@@ -400,3 +400,67 @@ def test_a_fleet_of_px4_vehicles_boots_in_hold_and_flies_in_one_batch(tmp_path):
     finally:
         for link in fleet.links:
             link.close()
+
+
+def test_return_height_follows_px4s_cone_near_home():
+    from quad_sitl.mavlink_io.px4 import return_height
+
+    p = {"RTL_RETURN_ALT": 30.0, "NAV_ACC_RAD": 2.0, "RTL_CONE_ANG": 45, "RTL_MIN_DIST": 10.0}
+    assert return_height(30.0, 10.0, p) == 30.0  # far: RTL_RETURN_ALT
+    assert return_height(30.0, 40.0, p) == 40.0  # never a descent
+    assert return_height(6.0, 2.5, p) == pytest.approx(6.0)  # the cone: 45 degrees
+    assert return_height(3.0, 2.5, p) == pytest.approx(4.0)  # twice NAV_ACC_RAD at least
+    assert return_height(1.0, 0.5, p) == pytest.approx(2.0)  # inside NAV_ACC_RAD: 2 d
+    assert return_height(6.0, 2.5, {**p, "RTL_CONE_ANG": 0}) == 30.0
+
+
+def test_the_battery_stages_are_px4s_low_critical_then_emergency_land():
+    h = px4(params={"SIM_BATT_CAP_AH": 0.06})  # a pack empty after about 15 s of hover
+    fly(h, 1.0)
+    h.command(400, 1)
+    h.command(22, -1, 0, 0, NAN, NAN, NAN, NAN)
+    msgs = fly(h, 40.0)
+    texts = h.texts(msgs)
+    stages = [t for t in texts if "battery" in t.lower() or t.startswith("Failsafe")]
+    assert stages[:6] == ["Low battery", "Failsafe activated", "Critical battery",
+                          "Failsafe activated: entering Hold for 5 seconds",
+                          "Emergency battery level", "Failsafe activated"]  # fmt: skip
+    charges = [m.charge_state for m in msgs if m.get_type() == "BATTERY_STATUS"]
+    assert M.MAV_BATTERY_CHARGE_STATE_EMERGENCY in charges
+    assert not h.fc.armed and "Disarmed by landing" in texts
+
+
+def test_manual_control_lost_holds_then_returns():
+    h = px4()
+    fly(h, 1.0)
+    h.command(400, 1)
+    h.command(22, -1, 0, 0, NAN, NAN, NAN, NAN)
+    fly(h, 8.0)
+    for _ in range(20):
+        h.send(h.mav.manual_control_encode(1, 0, 0, 500, 0, 0))
+        fly(h, 0.1)
+    assert said(h, 176, 1, 3, 0)[0] == 0  # POSCTL, with manual control
+    for _ in range(20):
+        h.send(h.mav.manual_control_encode(1, 0, 0, 500, 0, 0))
+        fly(h, 0.1)
+    msgs = fly(h, 1.0)  # silent past COM_RC_LOSS_T (0.5 s)
+    assert "Failsafe activated: entering Hold for 5 seconds" in h.texts(msgs)
+    assert h.vehicle.px4.mode is Px4Mode.HOLD
+    fly(h, 5.0)
+    assert h.vehicle.px4.mode is Px4Mode.RTL
+
+
+def test_set_mission_current_counts_from_the_first_item():
+    h = px4()
+    lat, lon = round(h.vehicle.home.lat * 1e7), round(h.vehicle.home.lon * 1e7)
+    h.send(h.mav.mission_count_encode(1, 1, 3, 0))
+    for seq in range(3):
+        h.send(h.mav.mission_item_int_encode(1, 1, seq, 6, 16, 0, 1, 0, 0, 0, 0,
+                                             lat + 1000 * seq, lon, 5.0, 0))  # fmt: skip
+    h.received()
+    assert said(h, M.MAV_CMD_DO_SET_MISSION_CURRENT, 2)[0] == 0
+    assert h.fc.mission.current == 3  # the wire's item 2 is the mission's third
+    cur = [m for m in fly(h, 1.1) if m.get_type() == "MISSION_CURRENT"][-1]
+    assert cur.seq == 2
+    h.send(h.mav.mission_set_current_encode(1, 1, 0))
+    assert h.fc.mission.current == 1

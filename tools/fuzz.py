@@ -11,14 +11,15 @@ which the vehicle would otherwise count and survive, is a crash here).
 
 The input's format (``encode`` writes it; the seed corpus is real traffic in it):
 
-- byte 0: the vehicle. Even: one without signing; odd: one that signs and requires it.
+- byte 0: the vehicle. Bit 1 set: the PX4 identity's (``--autopilot px4``), without
+  signing; else even: ArduCopter's without signing; odd: one that signs and requires it.
 - then records. ``0..239``: a datagram of that many bytes follows. ``240..247``: advance
   ``(b - 239) * 5`` physics ticks, ``MAX_TICKS`` in all at most. ``248``: the next
   datagram's messages are signed with the signing vehicle's key at the current time before
   delivery (as a signed client would), so that signed orders reach the handlers; unsigned
   and badly signed ones test the checks.
 
-The two vehicles are kept between inputs, so that time and state build up as in a flight,
+The three vehicles are kept between inputs, so that time and state build up as in a flight,
 and are made anew every ``RESET_EVERY`` inputs; ``replay`` runs inputs on fresh ones, so that a
 finding can be reproduced alone and kept as a regression test (``tests/test_fuzz.py``).
 """
@@ -43,7 +44,7 @@ KEY = bytes(range(32))  # the signing vehicle's key (a fuzzer's, not a secret)
 INSTRUMENTED = tuple(
     f"quad_sitl.mavlink_io.{m}"
     for m in ("links", "signing", "frames", "identity", "rc_input", "params_proto", "mission",
-              "setpoints", "commands", "vehicle")
+              "setpoints", "commands", "vehicle", "identity_px4", "px4", "mission_px4")
 )  # fmt: skip
 CORPUS = Path(__file__).with_name("fuzz_corpus")  # the seeds, installed with the package
 
@@ -73,6 +74,7 @@ class Target:
 
         self.plain = _vehicle(None)
         self.signed = _vehicle(Signing(KEY))
+        self.px4 = _vehicle(None, "px4")
         self.signer = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         sign_encoder(self.signer, KEY, 1)
 
@@ -86,7 +88,10 @@ class Target:
             self._fresh()
         if not data:
             return
-        vehicle, link = self.signed if data[0] & 1 else self.plain
+        if data[0] & 2:
+            vehicle, link = self.px4
+        else:
+            vehicle, link = self.signed if data[0] & 1 else self.plain
         parser = new_parser()
         i, n, sign, ticks_left = 1, len(data), False, MAX_TICKS
         while i < n:
@@ -140,7 +145,7 @@ def check_finite(vehicle, checked: dict | None = None) -> None:
         checked[id(fc)] = version
 
 
-def _vehicle(signing):
+def _vehicle(signing, autopilot: str = "ardupilot"):
     """A vehicle on a memory link. Its plant steps compiled when numba is there (the ticks
     between datagrams are the fuzzer's time, not its target: in Python they were most of
     it)."""
@@ -155,7 +160,8 @@ def _vehicle(signing):
     backend = "numba" if importlib.util.find_spec("numba") else "python"
     fc = FlightController(ParameterSet({}), backend=backend)
     fc.sim.warm_up()  # compiled (or loaded) now, not inside an input that libFuzzer times
-    vehicle = MavlinkVehicle(fc, 1, Home(), None, wall_clock=lambda: fc.t, signing=signing)
+    vehicle = MavlinkVehicle(fc, 1, Home(), None, wall_clock=lambda: fc.t, signing=signing,
+                             autopilot=autopilot)  # fmt: skip
     vehicle.raise_errors = True  # a handler's exception is a finding, not a counted error
     link = MemoryLink(1, keep=False)
     vehicle.add_link(link)

@@ -1,5 +1,6 @@
 """What the MAVSDK client scripts share: one JSON line per step, and the connection."""
 
+import asyncio
 import contextlib
 import json
 import time
@@ -22,3 +23,15 @@ async def autopilot(port: int):
         system = await sdk.first_autopilot(timeout_s=10.0)
         report("connected", ok=system is not None)
         yield system
+
+
+async def first(gen, predicate, timeout):
+    """The first item of the async generator ``gen`` that ``predicate`` takes, within
+    ``timeout`` s."""
+
+    async def run():
+        async for x in gen:
+            if predicate(x):
+                return x
+
+    return await asyncio.wait_for(run(), timeout)

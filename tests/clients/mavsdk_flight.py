@@ -11,16 +11,7 @@ import sys
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-from mavsdk_common import autopilot, report
-
-
-async def first(gen, predicate, timeout):
-    async def run():
-        async for item in gen:
-            if predicate(item):
-                return item
-
-    return await asyncio.wait_for(run(), timeout)
+from mavsdk_common import autopilot, first, report
 
 
 async def main(port: int) -> None:

@@ -15,7 +15,7 @@ from mavsdk.asyncio.plugins.geofence import GeofenceAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.geofence import Circle, FenceType, GeofenceData, Point, Polygon
-from mavsdk_common import autopilot, report
+from mavsdk_common import autopilot, first, report
 
 REL = 3  # MAV_FRAME_GLOBAL_RELATIVE_ALT
 HOME = (-35.363262, 149.165237, 584.0)
@@ -29,15 +29,6 @@ def item(seq, command, north=0.0, east=0.0, alt=0.0, p1=0.0, frame=REL, per_m=(0
     yaw = float("nan") if command in (16, 21, 22) else 0.0  # NaN: "as it is", where allowed
     return MissionItem(seq, frame, command, 1 if seq == 0 else 0, 1, p1, 0.0, 0.0, yaw, lat, lon,
                        alt, 0)  # fmt: skip
-
-
-async def first(gen, predicate, timeout):
-    async def run():
-        async for x in gen:
-            if predicate(x):
-                return x
-
-    return await asyncio.wait_for(run(), timeout)
 
 
 async def main(port: int, per_m: tuple[float, float]) -> None:

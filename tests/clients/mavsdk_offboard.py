@@ -19,16 +19,7 @@ from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.offboard import PositionNedYaw, VelocityBodyYawspeed, VelocityNedYaw
-from mavsdk_common import autopilot, report
-
-
-async def first(gen, predicate, timeout):
-    async def run():
-        async for x in gen:
-            if predicate(x):
-                return x
-
-    return await asyncio.wait_for(run(), timeout)
+from mavsdk_common import autopilot, first, report
 
 
 def name(mode) -> str:

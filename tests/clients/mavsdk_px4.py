@@ -22,18 +22,9 @@ from mavsdk.plugins.follow_me import Config, TargetLocation
 from mavsdk.plugins.geofence import FenceType, GeofenceData, Point, Polygon
 from mavsdk.plugins.mission import MissionItem, MissionPlan
 from mavsdk.plugins.offboard import Attitude, PositionNedYaw, VelocityBodyYawspeed, VelocityNedYaw
-from mavsdk_common import autopilot, report
+from mavsdk_common import autopilot, first, report
 
 SCALE = [1.0]  # wall seconds per simulated second
-
-
-async def first(gen, predicate, timeout):
-    async def run():
-        async for x in gen:
-            if predicate(x):
-                return x
-
-    return await asyncio.wait_for(run(), timeout)
 
 
 def name(mode) -> str:

@@ -22,21 +22,26 @@ from pathlib import Path
 
 from quad_sitl.testing import Sitl, SitlError, start_px4, start_quad_sitl
 
+from tests.compat import table
 from tests.compat.scenarios import Scenario, said
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "px4_results.json"
 TABLE = HERE.parents[1] / "docs" / "compatibility.md"
-MARK = "\n# Compatibility with PX4\n"
+MARK = table.PX4_MARK
 SPEEDUP = 5  # PX4 SIH keeps up with 5x here; flat out it runs at about 23x
 NAN = float("nan")
 
 PX4_SCENARIOS: dict[str, Scenario] = {}
 
 
-def scenario(what: str, params=None):
+def scenario(what: str, params=None, px4_params=None, quad_params=None):
+    """A scenario; ``px4_params`` for PX4 SITL alone (its simulated pack), ``quad_params`` for
+    quad-sitl alone (its own)."""
+
     def register(fn):
-        PX4_SCENARIOS[fn.__name__] = Scenario(fn.__name__, what, fn, params or {})
+        PX4_SCENARIOS[fn.__name__] = Scenario(fn.__name__, what, fn, params or {},
+                                              px4_params or {}, quad_params or {})  # fmt: skip
         return fn
 
     return register
@@ -49,8 +54,8 @@ def since(v: Sitl, n: int) -> list[str]:
     out = []
     for t in v.texts[n:]:
         t = t.strip()
-        if t.startswith(("[logger]", "Flight code ready")):
-            continue
+        if not t or t.startswith(("[logger]", "Flight code ready")):
+            continue  # (an empty text is a long text's last chunk: PX4 ends each with a tab)
         out.append("RTL: start return at ..." if t.startswith("RTL: start return at") else t)
     return out
 
@@ -349,6 +354,62 @@ GEOFENCE_TEXT = (
     "with reporting on (here: at the ceiling breach, and again while landing; at the circle "
     "breach, not at all, in every run); quad-sitl says each breach once, when it happens",
 )
+
+
+@scenario("Battery draining in Hold (COM_LOW_BAT_ACT 3): low, critical, emergency; held, landed",
+          px4_params={"SIM_BAT_MIN_PCT": 0.0, "SIM_BAT_DRAIN": 100.0},
+          quad_params={"SIM_BATT_CAP_AH": 0.4})  # fmt: skip
+def battery(v):
+    take_off(v)
+    n = len(v.texts)
+    modes, charges, statuses = [v.mode], [], []
+
+    def watch() -> bool:
+        b = v.last.get("BATTERY_STATUS")
+        for seen, now in ((modes, v.mode), (charges, b.charge_state if b else None),
+                          (statuses, v.system_status)):  # fmt: skip
+            if now is not None and (not seen or seen[-1] != now):
+                seen.append(now)
+        return not v.armed
+
+    v.wait_until(watch, 200, "the battery's landing")
+    # Up to the landing's disarm, and without "System does not support shutdown": PX4 SITL's
+    # board answering the power-off PX4 asks for at a critical pack, said at a varying place
+    # (quad-sitl asks for none). PX4 SITL's simulated pack refills at the disarm: what its
+    # charge state does after the last stage is not the pack's.
+    texts = [t for t in since(v, n) if t != "System does not support shutdown"]
+    texts = (
+        texts[: texts.index("Disarmed by landing") + 1] if "Disarmed by landing" in texts else texts
+    )
+    charges = charges[: charges.index(4) + 1] if 4 in charges else charges
+    v.wait(2.0)
+    return {"modes": modes, "charge_states": charges, "statuses": statuses, "texts": texts,
+            "mode_after": v.mode}  # fmt: skip
+
+
+@scenario("Manual control (MANUAL_CONTROL) flying POSCTL, then lost: NAV_RCL_ACT 2 (Return)")
+def manual_control_loss(v):
+    take_off(v)
+
+    def sticks(seconds: float) -> None:
+        end = v.sim_time + seconds
+        while v.sim_time < end:
+            v.master.mav.manual_control_send(v.system, 0, 0, 500, 0, 0)
+            v.wait(0.1)
+
+    sticks(2.0)
+    result = v.set_mode("POSCTL", wait=False)
+    sticks(5.0)
+    mode, height = v.mode, round(v.altitude)
+    n = len(v.texts)
+    v.wait_until(lambda: v.mode != "POSCTL", 20, "a mode other than POSCTL")
+    lost_to = v.mode
+    v.wait_armed(False, timeout=120)
+    v.wait(2.0)
+    return {"result": result, "mode": mode, "height": height, "lost_to": lost_to,
+            "after": v.mode, "texts": since(v, n)}  # fmt: skip
+
+
 PX4_DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
     "offboard_refused": {
         "result": (
@@ -366,10 +427,10 @@ PX4_DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
 
 def fly(name: str, target: str, workdir: Path, binary: Path | None = None) -> dict:
     sc = PX4_SCENARIOS[name]
-    if target == "px4":
-        v = start_px4(binary, workdir, sc.params, SPEEDUP)
+    if target == "px4":  # Scenario's arducopter_params: the other autopilot's own, here PX4's
+        v = start_px4(binary, workdir, {**sc.params, **sc.arducopter_params}, SPEEDUP)
     else:
-        v = start_quad_sitl(workdir, sc.params, SPEEDUP, autopilot="px4")
+        v = start_quad_sitl(workdir, {**sc.params, **sc.quad_params}, SPEEDUP, autopilot="px4")
     try:
         return json.loads(json.dumps(sc.run(v)))
     except SitlError as e:
@@ -379,21 +440,8 @@ def fly(name: str, target: str, workdir: Path, binary: Path | None = None) -> di
 
 
 def compare(name: str, px4: dict, quad: dict) -> tuple[list[str], list[str], list[str]]:
-    known = PX4_DIFFERENCES.get(name, {})
-    same, diff, open_ = [], [], []
-    for key in sorted(set(px4) | set(quad)):
-        if px4.get(key) == quad.get(key):
-            same.append(key)
-        elif key in known and known[key][0] == "deliberate":
-            diff.append(key)
-        else:
-            open_.append(key)
-    return same, diff, open_
-
-
-def _cell(d: dict) -> str:
-    cells = [f"{k}: {json.dumps(v, ensure_ascii=False)}" for k, v in sorted(d.items())]
-    return "<br>".join(cells).replace("|", "\\|")
+    """(keys the same, deliberately different, open) of one scenario, by PX4_DIFFERENCES."""
+    return table.compare(name, px4, quad, PX4_DIFFERENCES)
 
 
 def write_section(results: dict) -> str:
@@ -407,8 +455,8 @@ def write_section(results: dict) -> str:
         totals["scenarios"] += 1
         verdict = "same" if not diff and not open_ else ("open" if open_ else "deliberate")
         totals[verdict] += 1
-        mine = "the same" if verdict == "same" else _cell(r["quad-sitl"])
-        rows.append(f"| `{name}` | {sc.what} | {_cell(r['px4'])} | {mine} | **{verdict}** |")
+        mine = "the same" if verdict == "same" else table.cell(r["quad-sitl"])
+        rows.append(f"| `{name}` | {sc.what} | {table.cell(r['px4'])} | {mine} | **{verdict}** |")
         for key in diff + open_:
             kind, why = PX4_DIFFERENCES.get(name, {}).get(key, ("open", "not yet explained"))
             rows.append(f"| | `{key}` differs | | | **{kind}**: {why} |")
@@ -432,8 +480,35 @@ deliberate differences, {totals["open"]} open.**
     )
     text = TABLE.read_text()
     head = text.split(MARK)[0].rstrip("\n") + "\n"
-    TABLE.write_text(head + section)
+    TABLE.write_text(head + section + FOOTER)
     return f"{totals}"
+
+
+FOOTER = """
+## Deliberate differences from PX4 outside the scenarios
+
+- **One COMMAND_ACK per command** (PX4 v1.16 acks DO_SET_MODE twice, see `offboard_refused`),
+  and **a parameter value out of its range is refused** with PARAM_VALUE unchanged and a
+  STATUSTEXT naming the range: PX4 SITL took NAV_DLL_ACT 42 (`tests/test_px4.py`, the MAVSDK
+  params flow, flown against both). PX4's actions this vehicle has no equivalent of (flight
+  termination; disarm as a data-link or RC-loss action) are refused the same way.
+- **Link timeouts count both clocks** (the simulated and the wall): PX4 SITL's start-up
+  multiplies COM_DL_LOSS_T and COM_OF_LOSS_T by its speed factor instead. The scenarios set
+  PX4's back to its firmware defaults, so the two fly alike.
+- **No events protocol and no MAVLink FTP**: texts are STATUSTEXT only (without the tab PX4
+  ends each with, which tells an events-aware ground station an event follows), and FTP is
+  answered NAK at once, so QGroundControl reads parameters over the parameter protocol and
+  has no component metadata (PX4's parameter descriptions) to show.
+- **The simulated pack does not refill at the disarm** (PX4 SITL's battery simulator does,
+  going back through LOW to OK), and no power-off is asked for at a critical pack (PX4 SITL's
+  board answers its request with "System does not support shutdown"); the `battery`
+  scenario compares the stages up to the landing.
+- **Partial mission writes** (MISSION_WRITE_PARTIAL_LIST) are refused; **follow-me** keeps
+  the target's height constant (FLW_TGT_ALT_M 0) and stores FLW_TGT_RS and FLW_TGT_MAX_VEL
+  without acting on them; **one component** heartbeats (PX4 SITL has several).
+- What PX4 accepts in a mission and this vehicle does not fly (VTOL items, gates, camera and
+  gimbal commands) is refused by the shared checks, UNSUPPORTED.
+"""
 
 
 def px4_tree(binary: Path) -> tuple[str, str]:

@@ -21,13 +21,13 @@ from pathlib import Path
 from quad_sitl.testing import SitlError, start_arducopter, start_quad_sitl
 
 from tests.compat.differences import DIFFERENCES
-from tests.compat.px4 import MARK as PX4_MARK
 from tests.compat.scenarios import SCENARIOS
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results.json"
 TABLE = HERE.parents[1] / "docs" / "compatibility.md"
 SPEEDUP = 10
+PX4_MARK = "\n# Compatibility with PX4\n"  # where tests/compat/px4.py's section begins
 
 
 def fly(name: str, target: str, workdir: Path, binary: Path | None = None) -> dict:
@@ -45,10 +45,11 @@ def fly(name: str, target: str, workdir: Path, binary: Path | None = None) -> di
         v.close()
 
 
-def compare(name: str, arducopter: dict, quad: dict) -> tuple[list[str], list[str], list[str]]:
+def compare(name: str, arducopter: dict, quad: dict,
+            differences: dict = DIFFERENCES) -> tuple[list[str], list[str], list[str]]:  # fmt: skip
     """(keys the same, keys deliberately different, keys open) of one scenario; an open key
-    is one DIFFERENCES tracks as open, or one it does not name at all."""
-    known = DIFFERENCES.get(name, {})
+    is one ``differences`` (ArduCopter's by default) tracks as open, or does not name."""
+    known = differences.get(name, {})
     same, diff, open_ = [], [], []
     for key in sorted(set(arducopter) | set(quad)):
         if arducopter.get(key) == quad.get(key):
@@ -79,7 +80,7 @@ def tree_commit(binary: Path) -> tuple[str, str]:
     return commit, version
 
 
-def _result(d: dict) -> str:
+def cell(d: dict) -> str:
     """A result as one table cell: ``key: value`` pairs."""
     cells = [f"{k}: {json.dumps(v, ensure_ascii=False)}" for k, v in sorted(d.items())]
     return "<br>".join(cells).replace("|", "\\|")
@@ -97,8 +98,8 @@ def write_table(results: dict) -> str:
         totals["scenarios"] += 1
         verdict = "same" if not diff and not open_ else ("open" if open_ else "deliberate")
         totals[verdict] += 1
-        mine = "the same" if verdict == "same" else _result(qs)
-        rows.append(f"| `{name}` | {sc.what} | {_result(ac)} | {mine} | **{verdict}** |")
+        mine = "the same" if verdict == "same" else cell(qs)
+        rows.append(f"| `{name}` | {sc.what} | {cell(ac)} | {mine} | **{verdict}** |")
         by_reason: dict[tuple[str, str], list[str]] = {}
         for key in diff + open_:
             by_reason.setdefault(DIFFERENCES.get(name, {}).get(key, ("open", "not yet "

@@ -1,8 +1,9 @@
 """The PX4 personality (``quad-sitl run --autopilot px4``): the same vehicle as PX4 v1.16
 speaks it.
 
-The flight controller is shared: PX4's modes fly on the modes of ``autopilot/`` (``MODES``
-says which), and what PX4 does differently is here, on the wire and around the modes:
+The flight controller is shared: PX4's modes fly on the modes of ``autopilot/``
+(``identity_px4.Px4Mode`` says which), and what PX4 does differently is here, on the wire and
+around the modes:
 
 - **Identity**: HEARTBEAT with MAV_AUTOPILOT_PX4, PX4's custom mode (main mode in byte 2,
   sub-mode in byte 3), its base-mode flags and its system status (UNINIT until the pre-arm
@@ -13,8 +14,13 @@ says which), and what PX4 does differently is here, on the wire and around the m
   ground takes off first (PX4 inserts the takeoff); the pilot's modes need pilot input.
 - **Offboard**: the setpoints drive GUIDED only in OFFBOARD, and OFFBOARD is refused while
   armed unless they have been streaming within COM_OF_LOSS_T; losing them for COM_OF_LOSS_T
-  runs COM_OBL_RC_ACT.
-- **Texts**: the flight controller's events in PX4's words (``Px4.say``).
+  runs COM_OBL_RC_ACT. Follow-me flies FOLLOW_TARGET's target.
+- **PX4's failsafes**: offboard loss, manual-control loss (NAV_RCL_ACT), the battery's
+  stages (COM_LOW_BAT_ACT) and the geofence's action (GF_ACTION), with PX4's hold of
+  COM_FAIL_ACT_T before a Return or Land the pilot could take over; the data link's is
+  the shared GCS failsafe, from NAV_DLL_ACT.
+- **Texts**: the flight controller's events in PX4's words (``Px4.say``), sent only to the
+  links where a ground station is, as PX4's STATUSTEXT stream does.
 - **Parameters**: PX4's names (``autopilot/params_px4.py``) and the project's own, INT32 and
   REAL32 only, integers encoded bytewise (PX4's PARAM_ENCODE_BYTEWISE), and the list opened
   by ``_HASH_CHECK``, PX4's hash of every value, which lets a ground station keep a cache.
@@ -28,22 +34,17 @@ from __future__ import annotations
 
 import math
 import re
-import struct
-import zlib
 from collections import deque
 from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quad_sitl.autopilot.mode import Mode
-from quad_sitl.autopilot.params import SPECS, ParameterError, coerce, listed
 from quad_sitl.autopilot.params_px4 import derive
 from quad_sitl.mavlink_io import commands, setpoints
 from quad_sitl.mavlink_io.identity_px4 import BY_CUSTOM, CUSTOM, SHOWN_AS, Px4Mode, mode_title
-from quad_sitl.mavlink_io.params_proto import decode_id
+from quad_sitl.mavlink_io.params_px4_proto import Px4Params
 
 M = mavlink
-HASH_NAME = "_HASH_CHECK"
-HASH_INDEX = 65535  # PARAM_VALUE's param_index -1, as PX4 sends it
 ACCEPTED, TEMP_REJECTED, DENIED = commands.ACCEPTED, commands.TEMP_REJECTED, commands.DENIED
 FAILED = commands.FAILED
 RC_LOSS_ACTIONS = {1: Px4Mode.HOLD, 2: Px4Mode.RTL, 3: Px4Mode.LAND}  # NAV_RCL_ACT
@@ -52,8 +53,6 @@ TARGET_LOST_S = 2.5  # s without FOLLOW_TARGET: the target is not followed
 GCS_SEEN_S = 2.5  # s: a link has a ground station while its heartbeats are this recent
 TEXT_KEEP_S = 5.0  # s: a text held for a link without one goes out if it comes back by then
 TEXTS_HELD = 50  # per link
-SIGNED = (M.MAV_PARAM_TYPE_INT8, M.MAV_PARAM_TYPE_INT16, M.MAV_PARAM_TYPE_INT32)
-UNSIGNED = (M.MAV_PARAM_TYPE_UINT8, M.MAV_PARAM_TYPE_UINT16, M.MAV_PARAM_TYPE_UINT32)
 
 # The flight controller's texts PX4 does not say (its mode changes are silent, and AUTO's
 # item-by-item texts are ArduPilot's).
@@ -69,23 +68,6 @@ OFFBOARD_LOSS = {3: Px4Mode.RTL, 4: Px4Mode.LAND, 5: Px4Mode.HOLD, 6: Px4Mode.LA
 TAKEOFF_MIN_M = 0.5  # m: a NAV_TAKEOFF lower than this above the vehicle is "already higher"
 
 
-def wire_value(name: str, value: float | int) -> tuple[float, int]:
-    """(param_value, param_type): an INT32 is its bytes in the float (PX4's bytewise
-    encoding), a float a REAL32."""
-    if SPECS[name].kind is int:
-        return struct.unpack("<f", struct.pack("<i", int(value)))[0], M.MAV_PARAM_TYPE_INT32
-    return float(value), M.MAV_PARAM_TYPE_REAL32
-
-
-def from_wire(name: str, value: float, param_type: int) -> float:
-    """A PARAM_SET's value as a number: an INT32 (or any integer type) sent bytewise is read
-    from the float's bytes; a REAL32 is itself."""
-    if param_type in SIGNED or param_type in UNSIGNED:
-        raw = struct.pack("<f", value)
-        return float(struct.unpack("<i" if param_type in SIGNED else "<I", raw)[0])
-    return float(value)
-
-
 class Px4:
     """The personality of one ``MavlinkVehicle``: its PX4 mode, the offboard signal and the
     texts. The vehicle calls ``update`` every GCS check (0.1 s) and after the flight
@@ -93,8 +75,7 @@ class Px4:
 
     def __init__(self, vehicle) -> None:
         self.v = vehicle
-        self.names = listed("px4")
-        self.index = {n: i for i, n in enumerate(self.names)}
+        self.params = Px4Params(vehicle)
         self.mode = Px4Mode.HOLD
         self._flies = Mode.GUIDED  # the flight controller's mode when ``mode`` was set
         self._signal: tuple[float, float] | None = None  # (sim, wall) of the last setpoint
@@ -712,101 +693,11 @@ class Px4:
         if self.sync() is Px4Mode.OFFBOARD:
             handler(self.v, link, msg)
 
-    # --- parameters ---------------------------------------------------------------------
-
-    def saved(self) -> dict[str, float | int]:
-        """What the parameter file keeps: the listed values that differ from the defaults
-        (the flight code's are derived again at every start)."""
-        return {k: v for k, v in self.v.fc.params.changed().items() if k in self.index}
-
-    def hash_check(self) -> int:
-        """A CRC-32 of every parameter's name and value: equal hashes, equal lists."""
-        crc = 0
-        p = self.v.fc.params
-        for name in self.names:
-            value, _ = wire_value(name, p[name])
-            crc = zlib.crc32(name.encode() + struct.pack("<f", value), crc)
-        return crc
-
-    def hash_message(self):
-        value = struct.unpack("<f", struct.pack("<I", self.hash_check()))[0]
-        return self.v._builder.param_value_encode(HASH_NAME.encode(), value,
-                                                  M.MAV_PARAM_TYPE_UINT32, len(self.names),
-                                                  HASH_INDEX)  # fmt: skip
-
-    def value_message(self, name: str):
-        value, ptype = wire_value(name, self.v.fc.params[name])
-        return self.v._builder.param_value_encode(name.encode(), value, ptype, len(self.names),
-                                                  self.index[name])  # fmt: skip
-
-    def on_param_request_list(self, link, msg) -> None:
-        v = self.v
-        v.send(link, self.hash_message())
-        for name in self.names:
-            v.send(link, self.value_message(name))
-
-    def on_param_request_read(self, link, msg) -> None:
-        v = self.v
-        if msg.param_index >= 0:
-            if msg.param_index >= len(self.names):
-                v.statustext(f"param index {msg.param_index} out of range", "warning", link)
-                return
-            v.send(link, self.value_message(self.names[msg.param_index]))
-            return
-        name = decode_id(msg.param_id).upper()
-        if name == HASH_NAME:
-            v.send(link, self.hash_message())
-        elif name in self.index:
-            v.send(link, self.value_message(name))
-        else:
-            v.statustext(f"unknown parameter {name[:40]!r}", "warning", link)
-
-    def on_param_set(self, link, msg) -> None:
-        """Validated by the table; PX4's own are carried into the flight code's at once
-        (``derive``), in one update: a value the flight code refuses changes nothing."""
-        v = self.v
-        name = decode_id(msg.param_id).upper()
-        if name == HASH_NAME:
-            return  # PX4: the ground station has the list cached; stop sending it
-        if name not in self.index:
-            v.params.refused += 1
-            v.statustext(f"PARAM_SET refused: unknown parameter {name[:40]!r}", "warning")
-            return
-        p = v.fc.params
-        before = p.as_dict()
-        version = p.version
-        try:
-            value = from_wire(name, float(msg.param_value), msg.param_type)
-            if not math.isfinite(value):
-                raise ParameterError(f"{name}: {value} is not finite; valid range "
-                                     f"{SPECS[name].range_text()}")  # fmt: skip
-            new = {**before, name: coerce(name, value)}
-            capacity = 1000.0 * v.fc.sim.battery.spec.capacity_ah
-            p.update({name: value, **derive(new, capacity)})
-        except ParameterError as exc:
-            v.params.refused += 1
-            v.broadcast(self.value_message(name))
-            v.statustext(f"PARAM_SET refused: {exc}", "warning")
-            return
-        store = v.params.store
-        if store is not None and p.version != version:
-            try:
-                store.save(self.saved())
-            except OSError as exc:
-                p.update(before)
-                v.params.refused += 1
-                v.broadcast(self.value_message(name))
-                v.statustext(f"PARAM_SET refused: cannot save ({exc})", "warning")
-                return
-        v.broadcast(self.value_message(name))
-        if p.version != version and SPECS[name].reboot:
-            v.statustext(f"{name} set: takes effect after reboot", "warning")
-
     # The messages PX4 handles its own way (the vehicle's own handlers take the rest).
     HANDLERS: ClassVar[dict] = {
-        "PARAM_REQUEST_LIST": lambda v, link, m: v.px4.on_param_request_list(link, m),
-        "PARAM_REQUEST_READ": lambda v, link, m: v.px4.on_param_request_read(link, m),
-        "PARAM_SET": lambda v, link, m: v.px4.on_param_set(link, m),
+        "PARAM_REQUEST_LIST": lambda v, link, m: v.px4.params.on_param_request_list(link, m),
+        "PARAM_REQUEST_READ": lambda v, link, m: v.px4.params.on_param_request_read(link, m),
+        "PARAM_SET": lambda v, link, m: v.px4.params.on_param_set(link, m),
         "SET_POSITION_TARGET_LOCAL_NED":
             lambda v, link, m: v.px4.setpoint(setpoints.on_local_ned, link, m),
         "SET_POSITION_TARGET_GLOBAL_INT":

@@ -338,10 +338,7 @@ class MavlinkVehicle:
         checks = fc.arm_checks()
         if checks:
             self._prearm_said = (fc.t, wall)
-            text = checks[0]
-            if self.px4 is not None:  # PX4's wording of a failing pre-flight check
-                text = "Preflight Fail: " + text.removeprefix("PreArm: ")
-            self.statustext(text, "critical")
+            self.statustext(checks[0], "critical")
 
     def mission_changed(self, force: bool = False) -> None:
         """MISSION_CURRENT to every link when the current item, the count or the state moved."""

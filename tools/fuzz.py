@@ -44,7 +44,8 @@ KEY = bytes(range(32))  # the signing vehicle's key (a fuzzer's, not a secret)
 INSTRUMENTED = tuple(
     f"quad_sitl.mavlink_io.{m}"
     for m in ("links", "signing", "frames", "identity", "rc_input", "params_proto", "mission",
-              "setpoints", "commands", "vehicle", "identity_px4", "px4", "mission_px4")
+              "setpoints", "commands", "vehicle", "identity_px4", "px4", "mission_px4",
+              "params_px4_proto")
 )  # fmt: skip
 CORPUS = Path(__file__).with_name("fuzz_corpus")  # the seeds, installed with the package
 

@@ -687,7 +687,27 @@ class Px4:
         return ACCEPTED, None
 
     def setpoint(self, handler, link, msg) -> None:
-        """A setpoint: the offboard signal (PX4 counts it in any mode), flown in OFFBOARD."""
+        """A setpoint: the offboard signal (PX4 counts it in any mode), flown in OFFBOARD.
+        A SET_POSITION_TARGET_* is read first as PX4's receiver reads it: one that ignores
+        position, velocity and acceleration alike is "invalid", no signal; a force
+        setpoint, or a local one in a frame other than LOCAL_NED and BODY_NED, is refused in
+        PX4's words (the shared rules, ``setpoints.pattern``, then fly the rest)."""
+        if msg.get_type() != "SET_ATTITUDE_TARGET":
+            mask = msg.type_mask
+            kind = msg.get_type()
+            if mask & setpoints.POS_IGNORE and mask & setpoints.VEL_IGNORE and (
+                    mask & setpoints.ACC_IGNORE):  # fmt: skip
+                self.v.counters["rejected_setpoints"] += 1
+                self.v.statustext(f"{kind} invalid", "critical")  # once a wall second
+                return
+            if not mask & setpoints.ACC_IGNORE and mask & setpoints.FORCE:
+                self.v.statustext(f"{kind} force not supported", "critical")
+                return
+            if kind == "SET_POSITION_TARGET_LOCAL_NED" and msg.coordinate_frame not in (
+                    M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED):  # fmt: skip
+                self.v.statustext(f"{kind} coordinate frame {msg.coordinate_frame} unsupported",
+                                  "critical")  # fmt: skip
+                return
         self._signal = (self.v.fc.t, self.v.wall_clock())
         self._offboard_lost = False
         if self.sync() is Px4Mode.OFFBOARD:

@@ -464,3 +464,24 @@ def test_set_mission_current_counts_from_the_first_item():
     assert cur.seq == 2
     h.send(h.mav.mission_set_current_encode(1, 1, 0))
     assert h.fc.mission.current == 1
+
+
+def test_setpoints_are_read_as_px4s_receiver_reads_them():
+    h = px4()
+    fly(h, 1.0)
+    nothing = 0b111111111  # position, velocity and acceleration all ignored
+    h.send(h.mav.set_position_target_local_ned_encode(0, 1, 1, M.MAV_FRAME_LOCAL_NED, nothing,
+                                                      0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+    assert not h.vehicle.px4.offboard_signal()  # no signal: OFFBOARD stays out of reach
+    assert h.texts() == ["SET_POSITION_TARGET_LOCAL_NED invalid"]
+    force = 0b1000111111  # acceleration as a force
+    h.send(h.mav.set_position_target_local_ned_encode(0, 1, 1, M.MAV_FRAME_LOCAL_NED, force,
+                                                      0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0))  # fmt: skip
+    assert h.texts() == ["SET_POSITION_TARGET_LOCAL_NED force not supported"]
+    h.send(h.mav.set_position_target_local_ned_encode(0, 1, 1, M.MAV_FRAME_LOCAL_OFFSET_NED,
+                                                      0b110111111000, 0, 0, -5, 0, 0, 0, 0, 0,
+                                                      0, 0, 0))  # fmt: skip
+    assert h.texts() == ["SET_POSITION_TARGET_LOCAL_NED coordinate frame 7 unsupported"]
+    assert not h.vehicle.px4.offboard_signal()
+    _position_setpoint(h, -3.0)
+    assert h.vehicle.px4.offboard_signal()

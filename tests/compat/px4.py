@@ -410,15 +410,47 @@ def manual_control_loss(v):
             "after": v.mode, "texts": since(v, n)}  # fmt: skip
 
 
-PX4_DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
-    "offboard_refused": {
-        "result": (
-            "deliberate",
-            "PX4 v1.16 answers DO_SET_MODE twice: its MAVLink receiver ACCEPTED at once "
-            "(mavlink_receiver.cpp sends an ack for every command it forwards, DO_SET_MODE "
-            "included), then its commander TEMPORARILY_REJECTED; a client reading the first "
-            "ack believes the switch was made. quad-sitl sends one ack, the commander's",
+@scenario("Setpoints as PX4's receiver reads them: all ignored is no offboard signal; force "
+          "and LOCAL_OFFSET_NED are refused")  # fmt: skip
+def setpoint_rules(v):
+    take_off(v)
+    n = len(v.texts)
+
+    def send(frame: int, mask: int, afx: float = 0.0) -> None:
+        v.master.mav.set_position_target_local_ned_send(
+            0, v.system, 1, frame, mask, 0, 0, -2.5, 0, 0, 0, afx, 0, 0, 0, 0
         )
+
+    for _ in range(20):
+        send(1, 0b111111111)  # nothing to follow
+        v.wait(0.1)
+    nothing = v.set_mode("OFFBOARD", wait=False)
+    v.wait(1.0)
+    send(1, 0b1000111111, afx=1.0)  # acceleration as a force
+    v.wait(1.0)
+    send(7, 0b110111111000)  # MAV_FRAME_LOCAL_OFFSET_NED
+    v.wait(2.0)
+    return {"offboard_without_signal": nothing, "mode": v.mode, "texts": since(v, n)}
+
+
+DOUBLE_ACK = (
+    "deliberate",
+    "PX4 v1.16 answers DO_SET_MODE twice: its MAVLink receiver ACCEPTED at once "
+    "(mavlink_receiver.cpp sends an ack for every command it forwards, DO_SET_MODE "
+    "included), then its commander TEMPORARILY_REJECTED; a client reading the first "
+    "ack believes the switch was made. quad-sitl sends one ack, the commander's",
+)
+PX4_DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
+    "offboard_refused": {"result": DOUBLE_ACK},
+    "setpoint_rules": {
+        "offboard_without_signal": DOUBLE_ACK,
+        "texts": (
+            "deliberate",
+            "the same texts, but PX4 says 'SET_POSITION_TARGET_LOCAL_NED invalid' for every "
+            "such setpoint (20 here, a stream's worth); quad-sitl says a refusal at most once a "
+            "wall second, so that a client streaming at 20 Hz does not flood its ground "
+            "station",
+        ),
     },
     "geofence_altitude": {"texts": GEOFENCE_TEXT},
     "geofence_circle": {"texts": GEOFENCE_TEXT},

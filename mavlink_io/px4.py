@@ -91,6 +91,7 @@ class Px4:
         self.failsafe = False
         self._intent = Px4Mode.HOLD  # the mode asked for before that failsafe
         self._delayed: tuple[Px4Mode, float] | None = None  # (action, sim s) after a Hold
+        self._action: Px4Mode | None = None  # the failsafe's action, flying or held for
         self._after_landing = Px4Mode.HOLD  # the mode a landing's disarm ends in
         self.battery_stage = 0  # 0 fine, 1 low, 2 critical, 3 emergency (BAT_*_THR)
         self._rc_lost = False  # manual control lost (the pilot link's timeout)
@@ -114,6 +115,12 @@ class Px4:
         """The flight code's parameters from PX4's (``params_px4.derive``)."""
         fc = self.v.fc
         fc.params.update(derive(fc.params, 1000.0 * fc.sim.battery.spec.capacity_ah))
+
+    def say_event(self, text: str, severity: str = "info") -> None:
+        """One of PX4's event texts (a failsafe, a mode's stage, the land detector): each
+        said, never thinned as a repeated refusal is (two failsafes in a wall second are
+        both said)."""
+        self.v.statustext(text, severity, repeat=True)
 
     def _set(self, mode: Px4Mode) -> None:
         self.mode = mode
@@ -179,7 +186,7 @@ class Px4:
         if mode is Px4Mode.RTL:
             phase = fc.current.phase
             if phase == "land" and self._rtl_phase != "land":
-                v.statustext("RTL: land at destination", "info")
+                self.say_event("RTL: land at destination", "info")
             self._rtl_phase = phase
         else:
             self._rtl_phase = ""
@@ -188,7 +195,10 @@ class Px4:
         wants_offboard = mode is Px4Mode.OFFBOARD or (self.failsafe and
                                                       self._intent is Px4Mode.OFFBOARD)  # fmt: skip
         if wants_offboard and fc.armed and not self._offboard_lost and not self.offboard_signal():
-            self._offboard_loss()
+            if self.failsafe and self._action in (Px4Mode.RTL, Px4Mode.LAND):
+                self._offboard_lost = True  # a lesser action than the one flying: nothing new
+            else:
+                self._offboard_loss()
 
     def on_follow_target(self, link, msg) -> None:
         """FOLLOW_TARGET: where the target is (lat, lon, AMSL alt) and goes (NED m/s)."""
@@ -233,7 +243,7 @@ class Px4:
         show as those modes, CRITICAL, while the vehicle descends and lands (PX4 SITL does
         so); Return, Land and Hold fly those; Disarm disarms."""
         v, fc = self.v, self.v.fc
-        v.statustext("Failsafe activated", "critical")
+        self.say_event("Failsafe activated", "critical")
         if not self.failsafe:
             self._intent = self.sync()
         self.failsafe, self._offboard_lost, self._delayed = True, True, None
@@ -252,16 +262,16 @@ class Px4:
 
     def gcs_heartbeat(self, link) -> None:
         """A ground station's heartbeat on ``link``: the texts held for it while it had none,
-        if under TEXT_KEEP_S old, go out first (as PX4's STATUSTEXT stream delivers its
-        log queue to a ground station that comes back)."""
+        if under TEXT_KEEP_S old (simulated), go out first (as PX4's STATUSTEXT stream
+        delivers its log queue to a ground station that comes back)."""
         i = self.v.link_index(link)
         was = self._connected(i)
         fc, wall = self.v.fc, self.v.wall_clock()
         self._links[i] = (fc.t, wall)
         held = self._held.pop(i, None)
         if not was and held:
-            for sim, w, msg in held:
-                if fc.t - sim <= TEXT_KEEP_S or wall - w <= TEXT_KEEP_S:
+            for sim, _, msg in held:
+                if fc.t - sim <= TEXT_KEEP_S:  # by the vehicle's clock, as PX4's log queue
                     self.v.send(link, msg)
 
     def _connected(self, i: int) -> bool:
@@ -294,7 +304,7 @@ class Px4:
         lost = v.fc.t - last[0] > timeout and v.wall_clock() - last[1] > timeout
         if lost != self._gcs_lost:
             self._gcs_lost = lost
-            v.statustext("Connection to ground station lost" if lost else
+            self.say_event("Connection to ground station lost" if lost else
                          "GCS connection regained", "info")  # fmt: skip
 
     def _land_detector(self) -> None:
@@ -302,7 +312,7 @@ class Px4:
         flying = self.v.fc.flying
         if flying != self._flying:
             self._flying = flying
-            self.v.statustext("Takeoff detected" if flying else "Landing detected", "info")
+            self.say_event("Takeoff detected" if flying else "Landing detected", "info")
 
     def offboard_signal(self) -> bool:
         """Setpoints within COM_OF_LOSS_T, on both clocks (at --speedup 10 a client
@@ -350,7 +360,7 @@ class Px4:
                 said = "Geofence: exceeding maximum distance to Home"
             else:
                 said = "Geofence: approaching or outside geofence"
-            self.v.statustext(said, "critical")
+            self.say_event(said, "critical")
             self._fence_breached()
             return None
         return text, event.severity
@@ -376,13 +386,14 @@ class Px4:
         fc = self.v.fc
         delay = fc.params["COM_FAIL_ACT_T"]
         if action is Px4Mode.HOLD or delay <= 0.1:
-            self.v.statustext("Failsafe activated", "critical")
+            self.say_event("Failsafe activated", "critical")
             self._act(action)
             return
-        self.v.statustext(f"Failsafe activated: entering Hold for {round(delay)} seconds",
+        self.say_event(f"Failsafe activated: entering Hold for {round(delay)} seconds",
                           "critical")  # fmt: skip
         self._enter(Px4Mode.HOLD)
         self._delayed = (action, fc.t + delay)
+        self._action = action  # what it flies once the hold is over
 
     def _battery(self) -> None:
         """PX4's battery stages, on the fraction of the pack left: below BAT_LOW_THR "Low
@@ -401,17 +412,16 @@ class Px4:
             return
         self.battery_stage = stage
         action = p["COM_LOW_BAT_ACT"]
-        v = self.v
-        v.statustext(BATTERY_TEXTS[stage], "emergency" if stage > 1 else "warning")
+        self.say_event(BATTERY_TEXTS[stage], "emergency" if stage > 1 else "warning")
         if stage == 1 or action == 0 or not fc.flying:
-            v.statustext("Failsafe activated", "critical")  # PX4 says a warning so too
+            self.say_event("Failsafe activated", "critical")  # PX4 says a warning so too
             return
         if not self.failsafe:
             self._intent = self.sync()
         self.failsafe = True
         if stage == 3:  # emergency: land now, whatever was held
             self._delayed = None
-            v.statustext("Failsafe activated", "critical")
+            self.say_event("Failsafe activated", "critical")
             self._act(Px4Mode.LAND)
             return
         self._delayed_failsafe(Px4Mode.RTL if action in (1, 3) else Px4Mode.LAND)
@@ -449,6 +459,7 @@ class Px4:
                 M.MAV_BATTERY_CHARGE_STATE_EMERGENCY)[self.battery_stage]  # fmt: skip
 
     def _act(self, mode: Px4Mode) -> None:
+        self._action = mode
         if mode is Px4Mode.RTL:
             self.rtl(said=False)
         elif mode is Px4Mode.LAND:
@@ -465,7 +476,7 @@ class Px4:
             self._delayed = None
         elif self.v.fc.t >= when:
             self._delayed = None
-            self.v.statustext("Failsafe activated", "critical")
+            self.say_event("Failsafe activated", "critical")
             self._act(action)
 
     # --- modes --------------------------------------------------------------------------
@@ -540,15 +551,15 @@ class Px4:
                 ok, why = fc.guided.takeoff(altitude)
                 if not ok:
                     return TEMP_REJECTED, why
-                self.v.statustext("Executing Mission", "info")
-                self.v.statustext(f"Climb to {altitude:.1f} meters above home", "info")
+                self.say_event("Executing Mission", "info")
+                self.say_event(f"Climb to {altitude:.1f} meters above home", "info")
                 self._set(Px4Mode.MISSION)
                 self._pending_mission = True
                 self.v.state_changed()
                 return ACCEPTED, None
         if not self._enter(Px4Mode.MISSION):
             return self._refused(Px4Mode.MISSION)
-        self.v.statustext("Executing Mission", "info")
+        self.say_event("Executing Mission", "info")
         return ACCEPTED, None
 
     def takeoff(self, altitude_amsl: float) -> tuple[int, str | None]:
@@ -556,7 +567,7 @@ class Px4:
         v, fc = self.v, self.v.fc
         if math.isnan(altitude_amsl):
             rel = fc.params["MIS_TAKEOFF_ALT"]
-            v.statustext(f"Using default takeoff altitude: {rel:.1f} m", "info")
+            self.say_event(f"Using default takeoff altitude: {rel:.1f} m", "info")
         else:
             rel = altitude_amsl - (v.home.alt + fc.home[2])
         if not self._enter(Px4Mode.TAKEOFF):
@@ -574,7 +585,7 @@ class Px4:
         if not self._enter(Px4Mode.LAND):
             return self._refused(Px4Mode.LAND)
         if fc.flying:
-            self.v.statustext("Landing at current position", "info")
+            self.say_event("Landing at current position", "info")
         return ACCEPTED, None
 
     def rtl(self, said: bool = True) -> tuple[int, str | None]:
@@ -584,14 +595,14 @@ class Px4:
         if not self._enter(Px4Mode.RTL):
             return self._refused(Px4Mode.RTL)
         if said:
-            v.statustext("Returning to launch", "info")
+            self.say_event("Returning to launch", "info")
         if fc.flying and fc.mode is Mode.RTL:
             x = fc.state
             d = math.hypot(x[0] - fc.home[0], x[1] - fc.home[1])
             fc.current.return_at(fc.home[2] + return_height(d, x[2] - fc.home[2], fc.params))
         if fc.flying:
             top = fc.ref.z - fc.home[2]
-            v.statustext(f"RTL: start return at {v.home.alt + fc.home[2] + top:.0f} m "
+            self.say_event(f"RTL: start return at {v.home.alt + fc.home[2] + top:.0f} m "
                          f"({top:.0f} m above destination)", "info")  # fmt: skip
         return ACCEPTED, None
 

@@ -421,7 +421,7 @@ def setpoint_rules(v):
             0, v.system, 1, frame, mask, 0, 0, -2.5, 0, 0, 0, afx, 0, 0, 0, 0
         )
 
-    for _ in range(20):
+    for _ in range(5):  # in a tenth of a wall second: quad-sitl says the refusal once
         send(1, 0b111111111)  # nothing to follow
         v.wait(0.1)
     nothing = v.set_mode("OFFBOARD", wait=False)
@@ -447,9 +447,9 @@ PX4_DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
         "texts": (
             "deliberate",
             "the same texts, but PX4 says 'SET_POSITION_TARGET_LOCAL_NED invalid' for every "
-            "such setpoint (20 here, a stream's worth); quad-sitl says a refusal at most once a "
-            "wall second, so that a client streaming at 20 Hz does not flood its ground "
-            "station",
+            "such setpoint (5 here, in a tenth of a second); quad-sitl says a refusal at most "
+            "once a wall second, so that a client streaming at 20 Hz does not flood its "
+            "ground station",
         ),
     },
     "geofence_altitude": {"texts": GEOFENCE_TEXT},

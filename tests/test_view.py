@@ -451,7 +451,9 @@ def test_the_page_flies_a_step_and_tunes_a_gain_in_a_real_browser(vehicle, view,
         [2, 3],
     ]
 
-    # The plots move: the frames come at FRAME_HZ and are drawn, the time axis advances.
+    # The plots move: the frames come at FRAME_HZ and are drawn, the time axis advances
+    # (read once the buffers hold a frame: the hello, and a reset frame, empty them).
+    _wait("a frame in the plots", lambda: js("return QuadView.state.pos[0].length > 0"), 10)
     frames0, draws0, t0 = js(
         "const s=QuadView.state; return [s.stats.frames, s.stats.draws, s.pos[0].at(-1)]"
     )

@@ -155,7 +155,6 @@ class Px4:
         follow-me, the offboard loss."""
         v = self.v
         fc = v.fc
-        mode = self.sync()
         self._check_link()
         self._land_detector()
         self._battery()

@@ -60,6 +60,14 @@ def said(h: Harness, cmd: int, *params: float) -> tuple[int, list[str]]:
     return next(m for m in msgs if m.get_type() == "COMMAND_ACK").result, h.texts(msgs)
 
 
+def take_off(h: Harness) -> None:
+    """Armed in Hold, AUTO.TAKEOFF to MIS_TAKEOFF_ALT, and there."""
+    fly(h, 1.0)
+    h.command(400, 1)
+    h.command(22, -1, 0, 0, NAN, NAN, NAN, NAN)
+    fly(h, 8.0)
+
+
 def int32(value: float) -> int:
     return struct.unpack("<i", struct.pack("<f", value))[0]
 
@@ -124,10 +132,7 @@ def _position_setpoint(h: Harness, down: float):
 
 def test_offboard_needs_streaming_setpoints_and_their_loss_is_a_failsafe():
     h = px4()
-    fly(h, 1.0)
-    h.command(400, 1)
-    h.command(22, -1, 0, 0, NAN, NAN, NAN, NAN)
-    fly(h, 8.0)
+    take_off(h)
     result, texts = said(h, 176, 1, 6, 0)
     assert result == M.MAV_RESULT_TEMPORARILY_REJECTED
     assert texts == ["Switching to Offboard is currently not available"]
@@ -432,10 +437,7 @@ def test_the_battery_stages_are_px4s_low_critical_then_emergency_land():
 
 def test_manual_control_lost_holds_then_returns():
     h = px4()
-    fly(h, 1.0)
-    h.command(400, 1)
-    h.command(22, -1, 0, 0, NAN, NAN, NAN, NAN)
-    fly(h, 8.0)
+    take_off(h)
     for _ in range(20):
         h.send(h.mav.manual_control_encode(1, 0, 0, 500, 0, 0))
         fly(h, 0.1)

@@ -433,6 +433,7 @@ def test_a_fleet_that_cannot_keep_its_speedup_owes_a_bounded_time(fleet_process)
     """The other half of item 6: asked for more than it can do, the fleet says so once, and its
     clock error stops growing (its deadlines move on; it runs as fast as it can)."""
     from pymavlink import mavutil
+    from quad_sitl.mavlink_io.server import BEHIND_LAG_S, MAX_LAG_S
 
     from tests.conftest import wait_for
 
@@ -447,7 +448,12 @@ def test_a_fleet_that_cannot_keep_its_speedup_owes_a_bounded_time(fleet_process)
         v = m.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.5)
         if v is not None and v.name == "CLOCK_ERR":
             errs.append(-v.value / 1e3 / 5000)  # wall s late
-    assert len(errs) >= 2 and all(0.5 < e < 2.0 for e in errs), errs
+    # The first report is the window the words were said in: late by more than BEHIND_LAG_S,
+    # anywhere up to the bound (0.47 s once in CI). Then the lag grows about a wall second a
+    # second until the deadlines move on, and stays at the bound.
+    assert len(errs) >= 2, errs
+    assert all(BEHIND_LAG_S < e <= MAX_LAG_S * 1.001 for e in errs), errs
+    assert errs[-1] > 0.9 * MAX_LAG_S, errs
 
 
 def test_a_garbage_flood_that_keeps_a_socket_full_stays_inside_the_slice(tmp_path):

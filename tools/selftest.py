@@ -280,18 +280,25 @@ def kills(state: Path, rounds: int = 8, seed: int = 1) -> dict:
         proc = start_vehicle(state, port)
         m = connect(port)
         acked, sent = [], []
-        deadline = time.monotonic() + rng.uniform(0.3, 1.2)
+        # The kill's moment is drawn from the first acknowledgement on: counted from the
+        # heartbeat, a loaded machine once answered nothing before the kill, and the round
+        # tested nothing (CI, with the file not yet written).
+        window = rng.uniform(0.3, 1.2)
+        deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             value += 0.25
             sent.append(value)
             m.mav.param_set_send(m.target_system, 1, b"POS_Z_KP", value, 9)
             echo = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.05)
             if echo is not None and echo.param_id == "POS_Z_KP":
+                if not acked:
+                    deadline = time.monotonic() + window
                 acked.append(echo.param_value)
         proc.send_signal(signal.SIGKILL)
         proc.wait(10)
         m.close()
-        saved = read_param_file(file)["POS_Z_KP"]  # raises if the file does not parse
+        # Raises if the file does not parse; absent, nothing was saved.
+        saved = read_param_file(file)["POS_Z_KP"] if file.exists() else None
         port = free_udp_port()
         proc = start_vehicle(state, port)
         try:
@@ -301,12 +308,12 @@ def kills(state: Path, rounds: int = 8, seed: int = 1) -> dict:
         finally:
             stop(proc)
             m.close()
-        ok = bool(acked) and saved >= max(acked) and saved in sent
+        ok = bool(acked) and saved is not None and saved >= max(acked) and saved in sent
         ok = ok and echo is not None and abs(echo.param_value - saved) < 1e-4
         intact += ok
         if not ok:
             lost.append((max(acked) if acked else None, saved))
-        value = saved
+        value = saved if saved is not None else value
     return {"kills": rounds, "intact": intact, "lost": lost}
 
 

@@ -30,6 +30,29 @@ CAPABILITIES = (
 )
 COMPATIBLE_VERSION = (1, 16, 0)  # the PX4 whose behaviour is followed, type DEV (not a claim)
 
+# SYS_STATUS's sensor words as PX4 v1.16's stream fills them from its health report
+# (streams/SYS_STATUS.hpp): a component PX4 has is present, enabled and healthy; one it
+# checks and this frame lacks (airspeed, ESC telemetry, a parachute) is healthy only; what its
+# report has no component for (rate, yaw and altitude control, the geofence) is no bit at all.
+# The pilot's input (RC_RECEIVER) and the battery follow the vehicle (``Px4.sensor_words``).
+SENSORS_PRESENT = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_GPS
+    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL  # PX4's local position estimate
+)
+# No onboard log is written, so LOGGING is not present, as PX4's once its logger stops.
+HEALTHY_ABSENT = (
+    M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
+    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION  # PX4's attitude estimate, also AHRS
+    | M.MAV_SYS_STATUS_AHRS
+    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_LOGGING
+)
+EXTENDED = (0, 0, M.MAV_SYS_STATUS_RECOVERY_SYSTEM)  # present, enabled, health: no parachute
+
 CUSTOM = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 PILOT_FLAGS = CUSTOM | M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
 AUTO_FLAGS = (CUSTOM | M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED

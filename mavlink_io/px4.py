@@ -41,7 +41,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from quad_sitl.autopilot.mode import Mode
 from quad_sitl.autopilot.params_px4 import derive
 from quad_sitl.mavlink_io import commands, setpoints
-from quad_sitl.mavlink_io.identity_px4 import BY_CUSTOM, CUSTOM, SHOWN_AS, Px4Mode, mode_title
+from quad_sitl.mavlink_io.identity_px4 import (
+    BY_CUSTOM,
+    CUSTOM,
+    HEALTHY_ABSENT,
+    SENSORS_PRESENT,
+    SHOWN_AS,
+    Px4Mode,
+    mode_title,
+)
 from quad_sitl.mavlink_io.params_px4_proto import Px4Params
 
 M = mavlink
@@ -143,10 +151,49 @@ class Px4:
             critical = snapshot.failsafe or self.failsafe
             status = M.MAV_STATE_CRITICAL if critical else M.MAV_STATE_ACTIVE
         else:
-            ready = snapshot.prearm_ok and not (mode is Px4Mode.OFFBOARD
-                                                and not self.offboard_signal())  # fmt: skip
+            ready = self.arm_refusal(snapshot) is None
             status = M.MAV_STATE_STANDBY if ready else M.MAV_STATE_UNINIT
         return mode.base_mode(snapshot.armed), mode.custom_mode, status
+
+    def arm_refusal(self, snapshot) -> str | None:
+        """Why PX4 would not arm in the mode now, or None: its canArm for the mode, which
+        HEARTBEAT's STANDBY, SYS_STATUS's pre-arm bit and the arm command all read. Armed,
+        it is still asked (PX4's pre-arm bit stays healthy in flight)."""
+        mode = self.sync()
+        if mode is Px4Mode.OFFBOARD and not self.offboard_signal():
+            return "Resolve system health failures first"
+        if self.battery_stage >= 2:  # PX4's battery check: critical or worse blocks every mode
+            return "Resolve system health failures first"
+        if mode.pilot and not self.v.fc.pilot.active:
+            return "manual control lost"
+        if not snapshot.prearm_ok:
+            return self.v.fc.arm_checks()[0].removeprefix("PreArm: ")
+        return None
+
+    def manual_control(self) -> bool:
+        """Pilot input (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) arriving within COM_RC_LOSS_T."""
+        pilot = self.v.pilot_link
+        return pilot.last is not None and not pilot.lost
+
+    def sensor_words(self, snapshot) -> tuple[int, int, int]:
+        """SYS_STATUS's (present, enabled, health) as PX4's stream fills them: the pilot's
+        input present while it arrives and unhealthy when it does not (PX4's "No manual
+        control input"), so always enabled; the battery unhealthy from its low stage on
+        (PX4's warnings); the pre-arm bit healthy when ``arm_refusal`` is None."""
+        present = SENSORS_PRESENT
+        health = SENSORS_PRESENT | HEALTHY_ABSENT
+        if self.manual_control():
+            present |= M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+            health |= M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+        battery = M.MAV_SYS_STATUS_SENSOR_BATTERY
+        if self.v.fc.params["BATT_MONITOR"]:
+            present |= battery
+        if self.battery_stage == 0:
+            health |= battery
+        if self.arm_refusal(snapshot) is None:
+            health |= M.MAV_SYS_STATUS_PREARM_CHECK
+        enabled = present | M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+        return present, enabled, health
 
     def update(self) -> None:
         """What PX4 does between messages: the data-link texts, the land detector's, the
@@ -668,17 +715,8 @@ class Px4:
         if arm == 1.0:
             if fc.armed:
                 return ACCEPTED, None
-            why = None
-            checks = [] if force else fc.arm_checks()
-            if force:
-                pass
-            elif self.sync() is Px4Mode.OFFBOARD and not self.offboard_signal():
-                why = "Resolve system health failures first"
-            elif self.mode.pilot and not fc.pilot.active:
-                why = "manual control lost"
-            elif checks:
-                why = checks[0].removeprefix("PreArm: ")
-            elif not fc.on_ground:
+            why = None if force else self.arm_refusal(fc.snapshot())
+            if why is None and not force and not fc.on_ground:
                 why = "vehicle is not on the ground"
             if why is None:
                 ok, why = fc.arm(True)

@@ -181,6 +181,12 @@ class Telemetry:
 
     def sys_status(self):
         v = self.fc.snapshot()
+        load = min(1000, round(self.load_percent * 10))  # in 0.1 % units
+        volt, current, remaining = self._battery_fields(v)
+        if self.px4 is not None:
+            return self.mav.sys_status_encode(*self.px4.sensor_words(v), load, volt, current,
+                                              remaining, 0, 0, 0, 0, 0, 0,
+                                              *px4.EXTENDED)  # fmt: skip
         # GEOFENCE healthy means "no breach" (as ArduPilot reports it with no fence): without it
         # MAVProxy announces "fence breach" for a vehicle that has no fence at all.
         present = SENSORS
@@ -191,8 +197,6 @@ class Telemetry:
         if not (v.armed or v.prearm_ok):
             # QGroundControl's "Ready to fly" is this bit healthy; armed, the checks are past.
             health &= ~M.MAV_SYS_STATUS_PREARM_CHECK
-        load = min(1000, round(self.load_percent * 10))  # in 0.1 % units
-        volt, current, remaining = self._battery_fields(v)
         return self.mav.sys_status_encode(
             present, present, health, load, volt, current, remaining, 0, 0, 0, 0, 0, 0
         )

@@ -10,6 +10,7 @@ import math
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -300,6 +301,47 @@ def test_mavsdk_geofence(vehicle):
     assert {float(v[4]) for v in vertices} == {4.0}  # each names the polygon's vertex count
 
 
+@pytest.mark.slow
+def test_mavproxy_downloads_sets_arms_and_takes_off_as_px4(vehicle, tmp_path):
+    """MAVProxy (PyPI, its own process) reads the PX4 identity with its PX4 mode names. Its
+    ``mode NAME`` cannot set a PX4 mode (pymavlink's set_mode_px4 is handed mode_mapping's
+    tuple: "required argument is not a float", against PX4 SITL alike), so it is not used."""
+    from quad_sitl.autopilot.params import listed
+    from quad_sitl.mavlink_io.frames import Home
+
+    from tests.test_e2e_clients import MavproxyConsole
+
+    v = vehicle("--quiet", "--autopilot", "px4")
+    mp = MavproxyConsole(v.port, tmp_path)
+    try:
+        mp.wait(r"Detected vehicle 1:1", 15)
+        mp.wait(r"Mode LOITER", 10)  # MAVProxy's name for AUTO.LOITER, PX4's Hold
+        _, line = mp.wait(r"Received \d+ parameters", 20)
+        assert int(line.split()[1]) == len(listed("px4"))
+        mp.send("param set MIS_TAKEOFF_ALT 3.5")
+        for _ in range(20):  # the echo may still be on its way
+            time.sleep(0.25)
+            mp.send("param show MIS_TAKEOFF_ALT")
+            if any("MIS_TAKEOFF_ALT  " in line and "3.5" in line for _, line in mp.lines):
+                break
+        saved = read_param_file(v.state_dir / "quad-sitl-px4-sys1.parm")
+        assert saved["MIS_TAKEOFF_ALT"] == 3.5
+        mp.send("arm throttle")
+        mp.wait(r"COMPONENT_ARM_DISARM: ACCEPTED", 10)
+        time.sleep(1.5)  # MAVProxy refuses takeoff until a heartbeat shows the vehicle armed
+        mp.send(f"takeoff {Home().alt + 3.5:.1f}")  # param7 AMSL, as PX4 reads it
+        mp.wait(r"NAV_TAKEOFF: ACCEPTED", 10)
+        mp.wait(r"Mode TAKEOFF", 5)
+        z = mp.poll_position("z", lambda z: z < -3.3)
+        assert z < -3.3, "MAVProxy did not see the vehicle climb to 3.5 m"
+        end = time.monotonic() + 10  # Hold after the takeoff, as PX4
+        while sum("Mode LOITER" in line for _, line in mp.lines) < 2 and time.monotonic() < end:
+            time.sleep(0.1)
+        assert sum("Mode LOITER" in line for _, line in mp.lines) == 2, mp.lines[-20:]
+    finally:
+        mp.close()
+
+
 def test_texts_go_only_where_a_ground_station_is_and_recent_ones_wait_for_it():
     h = px4()
     fly(h, 1.0)
@@ -450,6 +492,53 @@ def test_manual_control_lost_holds_then_returns():
     assert h.vehicle.px4.mode is Px4Mode.HOLD
     fly(h, 5.0)
     assert h.vehicle.px4.mode is Px4Mode.RTL
+
+
+def test_sys_status_is_px4s_health_report():
+    """SYS_STATUS's sensor words as PX4's stream fills them (the compat scenario sys_status
+    holds them to PX4's own): no geofence bit, the pilot's input present while it comes, the
+    battery unhealthy from its low stage, the pre-arm bit as PX4's canArm."""
+    rc, battery = M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER, M.MAV_SYS_STATUS_SENSOR_BATTERY
+    prearm, fence = M.MAV_SYS_STATUS_PREARM_CHECK, M.MAV_SYS_STATUS_GEOFENCE
+    h = px4(params={"SIM_BATT_CAP_AH": 0.06})  # a pack empty after about 15 s of hover
+
+    def status(msgs):
+        s = [m for m in msgs if m.get_type() == "SYS_STATUS"][-1]
+        return (s.onboard_control_sensors_present, s.onboard_control_sensors_enabled,
+                s.onboard_control_sensors_health)  # fmt: skip
+
+    s = [m for m in fly(h, 1.1) if m.get_type() == "SYS_STATUS"][-1]
+    assert s.onboard_control_sensors_health_extended == M.MAV_SYS_STATUS_RECOVERY_SYSTEM
+    present, enabled, health = status([s])
+    assert not (present | enabled | health) & fence
+    assert enabled & rc and not (present | health) & rc  # PX4's "No manual control input"
+    assert present & battery and health & battery and health & prearm
+    msgs = []
+    for _ in range(10):
+        h.send(h.mav.manual_control_encode(1, 0, 0, 500, 0, 0))
+        msgs += fly(h, 0.1)
+    present, enabled, health = status(msgs)
+    assert present & enabled & health & rc
+    present, enabled, health = status(fly(h, 1.1))  # silent past COM_RC_LOSS_T (0.5 s)
+    assert enabled & rc and not (present | health) & rc
+    h.command(400, 1)
+    h.command(22, -1, 0, 0, NAN, NAN, NAN, NAN)
+    msgs = fly(h, 8.0)
+    assert status(msgs)[2] & prearm  # armed: PX4 still asks canArm, and it holds
+    low = None
+    for _ in range(40):
+        msgs = fly(h, 1.0)
+        if h.vehicle.px4.battery_stage == 1 and low is None:
+            low = status(msgs)
+        if not h.fc.armed:
+            break
+    assert low is not None and low[0] & battery and not low[2] & battery
+    assert not h.fc.armed  # the emergency stage landed it: now PX4 would not arm
+    hb = [m for m in msgs if m.get_type() == "HEARTBEAT"][-1]
+    assert not status(fly(h, 1.1))[2] & prearm and hb.system_status == M.MAV_STATE_UNINIT
+    result, texts = said(h, 400, 1)
+    assert result == M.MAV_RESULT_FAILED and not h.fc.armed
+    assert texts == ["Arming denied: Resolve system health failures first"]
 
 
 def test_set_mission_current_counts_from_the_first_item():

@@ -191,6 +191,50 @@ def params(v):
             "set_int": back, "set_float": v.get_param("MIS_TAKEOFF_ALT").param_value}  # fmt: skip
 
 
+def sensor_bits(v: Sitl, logging: list) -> dict:
+    """SYS_STATUS's sensor words of the next SYS_STATUS, as the names of their bits; whether
+    LOGGING is present is appended to ``logging`` instead (compared on its own: quad-sitl
+    writes no onboard log)."""
+    from pymavlink.dialects.v20 import common
+
+    names = {bit: e.name.removeprefix("MAV_SYS_STATUS_").removeprefix("SENSOR_")
+             for bit, e in common.enums["MAV_SYS_STATUS_SENSOR"].items()}  # fmt: skip
+    ss = v.wait_message("SYS_STATUS", timeout=5)
+    log = common.MAV_SYS_STATUS_LOGGING
+    logging.append(bool(ss.onboard_control_sensors_present & log))
+
+    def words(x: int) -> list[str]:
+        return [names.get(1 << b, str(b)) for b in range(32) if x >> b & 1 and 1 << b != log]
+
+    return {"present": words(ss.onboard_control_sensors_present),
+            "enabled": words(ss.onboard_control_sensors_enabled),
+            "health": words(ss.onboard_control_sensors_health),
+            "extended": [ss.onboard_control_sensors_present_extended,
+                         ss.onboard_control_sensors_enabled_extended,
+                         ss.onboard_control_sensors_health_extended]}  # fmt: skip
+
+
+@scenario("SYS_STATUS's sensor bits: ready, flying, landed with manual control streaming, "
+          "then with it lost")  # fmt: skip
+def sys_status(v):
+    logging: list[bool] = []
+    v.wait_ready()
+    v.wait(1.0)
+    ready = sensor_bits(v, logging)
+    take_off(v)
+    flying = sensor_bits(v, logging)
+    v.command(21)
+    v.wait_armed(False, timeout=60)
+    end = v.sim_time + 2.0
+    while v.sim_time < end:
+        v.master.mav.manual_control_send(v.system, 0, 0, 500, 0, 0)
+        v.wait(0.1)
+    sticks = sensor_bits(v, logging)
+    v.wait(6.0)  # PX4 shows the loss some seconds after COM_RC_LOSS_T
+    return {"ready": ready, "flying": flying, "manual_control": sticks,
+            "lost": sensor_bits(v, logging), "logging_present": logging}  # fmt: skip
+
+
 def record(v: Sitl, until, timeout: float, kinds=("MISSION_ITEM_REACHED", "MISSION_CURRENT")):
     """Receive until ``until()`` (within ``timeout`` simulated s): the distinct (type, seq) of
     the messages of ``kinds``, in the order first seen (PX4 repeats MISSION_ITEM_REACHED)."""
@@ -400,13 +444,14 @@ def manual_control_loss(v):
     sticks(2.0)
     result = v.set_mode("POSCTL", wait=False)
     sticks(5.0)
-    mode, height = v.mode, round(v.altitude)
+    # Held near the takeoff's 2.5 m: rounded to the metre, PX4's own runs gave 2 and 3.
+    mode, held = v.mode, abs(v.altitude - 2.5) < 0.75
     n = len(v.texts)
     v.wait_until(lambda: v.mode != "POSCTL", 20, "a mode other than POSCTL")
     lost_to = v.mode
     v.wait_armed(False, timeout=120)
     v.wait(2.0)
-    return {"result": result, "mode": mode, "height": height, "lost_to": lost_to,
+    return {"result": result, "mode": mode, "held_height": held, "lost_to": lost_to,
             "after": v.mode, "texts": since(v, n)}  # fmt: skip
 
 
@@ -454,6 +499,24 @@ PX4_DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
     },
     "geofence_altitude": {"texts": GEOFENCE_TEXT},
     "geofence_circle": {"texts": GEOFENCE_TEXT},
+    "battery": {
+        "statuses": (
+            "deliberate",
+            "after the landing PX4 SITL is STANDBY because its simulated pack refills at the "
+            "disarm and its checks pass again; this pack stays empty, and PX4's battery check "
+            "blocks arming from the critical stage on, so it is UNINIT, as PX4 with a pack "
+            "that does not refill",
+        )
+    },
+    "sys_status": {
+        "logging_present": (
+            "deliberate",
+            "PX4 SITL logs from boot to a few seconds after the disarm (its logger, SDLOG_MODE "
+            "1 in SITL) and says LOGGING present meanwhile; quad-sitl writes no onboard log "
+            "(a telemetry log is `--log`'s, of the links) and says it absent and healthy, as "
+            "PX4 once its logger stops",
+        )
+    },
 }
 
 
@@ -487,7 +550,10 @@ def write_section(results: dict) -> str:
         totals["scenarios"] += 1
         verdict = "same" if not diff and not open_ else ("open" if open_ else "deliberate")
         totals[verdict] += 1
-        mine = "the same" if verdict == "same" else table.cell(r["quad-sitl"])
+        mine = "the same"
+        if verdict != "same":  # only what differs: the rest is PX4's cell
+            mine = "otherwise the same<br>" + table.cell({k: r["quad-sitl"].get(k)
+                                                          for k in diff + open_})  # fmt: skip
         rows.append(f"| `{name}` | {sc.what} | {table.cell(r['px4'])} | {mine} | **{verdict}** |")
         for key in diff + open_:
             kind, why = PX4_DIFFERENCES.get(name, {}).get(key, ("open", "not yet explained"))
@@ -534,7 +600,8 @@ FOOTER = """
 - **The simulated pack does not refill at the disarm** (PX4 SITL's battery simulator does,
   going back through LOW to OK), and no power-off is asked for at a critical pack (PX4 SITL's
   board answers its request with "System does not support shutdown"); the `battery`
-  scenario compares the stages up to the landing.
+  scenario compares the stages up to the landing, and the status after it (UNINIT here: an
+  empty pack blocks arming, as PX4's battery check does until its pack refills).
 - **Partial mission writes** (MISSION_WRITE_PARTIAL_LIST) are refused; **follow-me** keeps
   the target's height constant (FLW_TGT_ALT_M 0) and stores FLW_TGT_RS and FLW_TGT_MAX_VEL
   without acting on them; **one component** heartbeats (PX4 SITL has several).

@@ -41,6 +41,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from pymavlink import mavutil
 
@@ -531,6 +532,22 @@ def _params_file(folder: Path, params: dict[str, float] | None) -> Path | None:
     return f
 
 
+_S = TypeVar("_S", bound=Sitl)
+
+
+def _connected(proc: subprocess.Popen, connect: Callable[[], _S]) -> _S:
+    """``connect()``'s vehicle, or ``proc`` stopped and the error raised: a start that fails
+    half-way must not leave its process running (a leaked PX4 at 5x takes a core, and the
+    starts after it then time out too)."""
+    try:
+        return connect()
+    except BaseException:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        raise
+
+
 def _speed(speedup: float | str) -> float:
     return 100.0 if str(speedup) == "max" else float(speedup)
 
@@ -557,9 +574,13 @@ def start_quad_sitl(
         proc = subprocess.Popen(cli_command(*args), stdout=out, stderr=subprocess.STDOUT,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1"})  # fmt: skip
     cls = QuadSitlPx4 if autopilot == "px4" else QuadSitl
-    v = cls(proc, port, folder, log, _speed(speedup))
-    v.request_streams()
-    return v
+
+    def connect() -> QuadSitl:
+        v = cls(proc, port, folder, log, _speed(speedup))
+        v.request_streams()
+        return v
+
+    return _connected(proc, connect)
 
 
 def px4_binary(binary: str | Path | None = None) -> Path | None:
@@ -583,12 +604,16 @@ def start_px4(
     if exe is None:
         raise SitlError(f"no PX4 binary: pass one or set {PX4_ENV}")
     proc, port, folder, log = launch_px4(exe, workdir, speedup)
-    v = Px4Sitl(proc, port, folder, log, float(speedup))
-    v.request_streams()
-    for name, value in {"COM_DL_LOSS_T": 10, "COM_OF_LOSS_T": 1.0, **(params or {})}.items():
-        v.get_param(name)
-        v.set_param(name, value)
-    return v
+
+    def connect() -> Px4Sitl:
+        v = Px4Sitl(proc, port, folder, log, float(speedup))
+        v.request_streams()
+        for name, value in {"COM_DL_LOSS_T": 10, "COM_OF_LOSS_T": 1.0, **(params or {})}.items():
+            v.get_param(name)
+            v.set_param(name, value)
+        return v
+
+    return _connected(proc, connect)
 
 
 def launch_px4(
@@ -670,6 +695,10 @@ def start_arducopter(
              "--serial0", f"udpclient:127.0.0.1:{port}"],
             cwd=folder, stdout=out, stderr=subprocess.STDOUT,
         )  # fmt: skip
-    v = ArduCopterSitl(proc, port, folder, log, float(speedup))
-    v.request_streams()
-    return v
+
+    def connect() -> ArduCopterSitl:
+        v = ArduCopterSitl(proc, port, folder, log, float(speedup))
+        v.request_streams()
+        return v
+
+    return _connected(proc, connect)

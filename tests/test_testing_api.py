@@ -64,3 +64,44 @@ def test_arducopter_is_skipped_and_says_why_without_a_binary(pytester, monkeypat
     result = pytester.runpytest("-rs")
     result.assert_outcomes(skipped=1)
     result.stdout.fnmatch_lines(["*ArduCopter SITL not given*"])
+
+
+def test_a_start_that_fails_half_way_stops_its_process():
+    """A vehicle process whose connection fails after it was started must not be left
+    running (a leaked PX4 SITL at 5x took a core, and the starts after it timed out)."""
+    import subprocess
+    import sys
+
+    from quad_sitl import testing
+
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+
+    def connect():
+        raise SitlError("no PARAM_VALUE as asked within 5 s (simulated)")
+
+    with pytest.raises(SitlError, match="PARAM_VALUE"):
+        testing._connected(proc, connect)
+    assert proc.poll() is not None
+
+
+@pytest.mark.slow
+def test_px4_sitl_is_stopped_when_its_setup_fails(tmp_path, px4_binary):
+    from quad_sitl.testing import start_px4
+
+    with pytest.raises(SitlError, match="no PARAM_VALUE"):  # PX4 does not answer for it
+        start_px4(px4_binary, tmp_path, {"NO_SUCH_PARAM": 1.0}, 5)
+    assert not _processes_in(tmp_path)
+
+
+def _processes_in(folder: Path) -> list[str]:
+    """The command lines of running processes that name ``folder`` (PX4's ``-w`` folder)."""
+    out = []
+    for p in Path("/proc").iterdir():
+        if p.name.isdigit():
+            try:
+                cmd = (p / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if str(folder) in cmd:
+                out.append(cmd)
+    return out

@@ -352,7 +352,7 @@ def offboard_to(v: Sitl, north: float, east: float, up: float, until, timeout: f
 
 
 @scenario("Altitude geofence GF_MAX_VER_DIST 10 m, GF_ACTION 3 (Return), climbed through in "
-          "OFFBOARD",
+          "OFFBOARD (a geofence text said again is left out)",
           params={"GF_MAX_VER_DIST": 10.0, "GF_ACTION": 3, "RTL_RETURN_ALT": 8.0})  # fmt: skip
 def geofence_altitude(v):
     take_off(v)
@@ -361,8 +361,12 @@ def geofence_altitude(v):
     mode, top = v.mode, v.altitude
     v.wait_armed(False, timeout=120)
     v.wait(2.0)
+    # PX4 says its geofence text again while landing in some runs and not in others (its
+    # arming checks' report, GEOFENCE_TEXT): the first time is compared.
+    texts = since(v, n)
+    texts = [t for i, t in enumerate(texts) if not t.startswith("Geofence:") or t not in texts[:i]]
     return {"mode": mode, "held_within_3m_of_it": top < 13, "after": v.mode,
-            "texts": since(v, n)}  # fmt: skip
+            "texts": texts}  # fmt: skip
 
 
 @scenario("Circle geofence GF_MAX_HOR_DIST 40 m, GF_ACTION 2 (Hold), flown through north in "
@@ -395,8 +399,9 @@ def reposition_outside_fence(v):
 GEOFENCE_TEXT = (
     "deliberate",
     "PX4's geofence texts are its arming checks' report, sent only when it runs those checks "
-    "with reporting on (here: at the ceiling breach, and again while landing; at the circle "
-    "breach, not at all, in every run); quad-sitl says each breach once, when it happens",
+    "with reporting on (at the ceiling breach, and in some runs again while landing; at the "
+    "circle breach, not at all, in every run); quad-sitl says each breach once, when it "
+    "happens",
 )
 
 
@@ -497,7 +502,6 @@ PX4_DIFFERENCES: dict[str, dict[str, tuple[str, str]]] = {
             "ground station",
         ),
     },
-    "geofence_altitude": {"texts": GEOFENCE_TEXT},
     "geofence_circle": {"texts": GEOFENCE_TEXT},
     "battery": {
         "statuses": (

@@ -609,6 +609,11 @@ FOOTER = """
 - **Partial mission writes** (MISSION_WRITE_PARTIAL_LIST) are refused; **follow-me** keeps
   the target's height constant (FLW_TGT_ALT_M 0) and stores FLW_TGT_RS and FLW_TGT_MAX_VEL
   without acting on them; **one component** heartbeats (PX4 SITL has several).
+- **PX4's own runs vary a little**: its geofence texts (said again while landing in some
+  runs; in some, a "Landing detected" during the circle breach's Hold, in the air) and its
+  battery run's tail. `test_px4_as_recorded` (`--px4` only) holds PX4's half to the one run
+  recorded here, so it can fail on these; the quad-sitl half, which CI flies, has given its
+  recorded result in every run so far.
 - What PX4 accepts in a mission and this vehicle does not fly (VTOL items, gates, camera and
   gimbal commands) is refused by the shared checks, UNSUPPORTED.
 """

@@ -151,38 +151,36 @@ class Px4:
             critical = snapshot.failsafe or self.failsafe
             status = M.MAV_STATE_CRITICAL if critical else M.MAV_STATE_ACTIVE
         else:
-            ready = self.arm_refusal(snapshot) is None
+            ready = self.arm_refusal() is None
             status = M.MAV_STATE_STANDBY if ready else M.MAV_STATE_UNINIT
         return mode.base_mode(snapshot.armed), mode.custom_mode, status
 
-    def arm_refusal(self, snapshot) -> str | None:
+    def arm_refusal(self) -> str | None:
         """Why PX4 would not arm in the mode now, or None: its canArm for the mode, which
         HEARTBEAT's STANDBY, SYS_STATUS's pre-arm bit and the arm command all read. Armed,
         it is still asked (PX4's pre-arm bit stays healthy in flight)."""
         mode = self.sync()
-        if mode is Px4Mode.OFFBOARD and not self.offboard_signal():
-            return "Resolve system health failures first"
-        if self.battery_stage >= 2:  # PX4's battery check: critical or worse blocks every mode
+        # PX4's battery check: a critical pack or worse blocks every mode
+        if (mode is Px4Mode.OFFBOARD and not self.offboard_signal()) or self.battery_stage >= 2:
             return "Resolve system health failures first"
         if mode.pilot and not self.v.fc.pilot.active:
             return "manual control lost"
-        if not snapshot.prearm_ok:
-            return self.v.fc.arm_checks()[0].removeprefix("PreArm: ")
-        return None
+        checks = self.v.fc.arm_checks()
+        return checks[0].removeprefix("PreArm: ") if checks else None
 
-    def manual_control(self) -> bool:
+    def pilot_input(self) -> bool:
         """Pilot input (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE) arriving within COM_RC_LOSS_T."""
         pilot = self.v.pilot_link
         return pilot.last is not None and not pilot.lost
 
-    def sensor_words(self, snapshot) -> tuple[int, int, int]:
+    def sensor_words(self) -> tuple[int, int, int]:
         """SYS_STATUS's (present, enabled, health) as PX4's stream fills them: the pilot's
         input present while it arrives and unhealthy when it does not (PX4's "No manual
         control input"), so always enabled; the battery unhealthy from its low stage on
         (PX4's warnings); the pre-arm bit healthy when ``arm_refusal`` is None."""
         present = SENSORS_PRESENT
         health = SENSORS_PRESENT | HEALTHY_ABSENT
-        if self.manual_control():
+        if self.pilot_input():
             present |= M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
             health |= M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
         battery = M.MAV_SYS_STATUS_SENSOR_BATTERY
@@ -190,7 +188,7 @@ class Px4:
             present |= battery
         if self.battery_stage == 0:
             health |= battery
-        if self.arm_refusal(snapshot) is None:
+        if self.arm_refusal() is None:
             health |= M.MAV_SYS_STATUS_PREARM_CHECK
         enabled = present | M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
         return present, enabled, health
@@ -715,7 +713,7 @@ class Px4:
         if arm == 1.0:
             if fc.armed:
                 return ACCEPTED, None
-            why = None if force else self.arm_refusal(fc.snapshot())
+            why = None if force else self.arm_refusal()
             if why is None and not force and not fc.on_ground:
                 why = "vehicle is not on the ground"
             if why is None:

@@ -184,7 +184,7 @@ class Telemetry:
         load = min(1000, round(self.load_percent * 10))  # in 0.1 % units
         volt, current, remaining = self._battery_fields(v)
         if self.px4 is not None:
-            return self.mav.sys_status_encode(*self.px4.sensor_words(v), load, volt, current,
+            return self.mav.sys_status_encode(*self.px4.sensor_words(), load, volt, current,
                                               remaining, 0, 0, 0, 0, 0, 0,
                                               *px4.EXTENDED)  # fmt: skip
         # GEOFENCE healthy means "no breach" (as ArduPilot reports it with no fence): without it
